@@ -1,0 +1,80 @@
+"""Reading an object set's index, ``objects.json`` (written by ``build-assets``).
+
+    >>> from assets.index import load_objects
+    >>> objects = load_objects()          # the shipped default set
+    >>> [o.object_id for o in objects.split("test")][:3]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+from assets.build import INDEX_NAME, INDEX_VERSION, SHIPPED
+
+SPLITS = ("train", "test")
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectEntry:
+    """One object of a set. Paths are absolute; lengths in m, mass in kg."""
+
+    object_id: str
+    split: str
+    visual: Path
+    parts: tuple[Path, ...]
+    mass: float
+    com: tuple[float, float, float]
+    fullinertia: tuple[float, ...]
+    material: dict
+    extent: float
+    source: str
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectSet:
+    root: Path
+    objects: tuple[ObjectEntry, ...]
+
+    def split(self, name: str) -> tuple[ObjectEntry, ...]:
+        if name not in SPLITS:
+            raise ValueError(f"unknown split {name!r}; choose one of {SPLITS}")
+        return tuple(o for o in self.objects if o.split == name)
+
+    def by_id(self, object_id: str) -> ObjectEntry:
+        for o in self.objects:
+            if o.object_id == object_id:
+                return o
+        raise KeyError(f"no object {object_id!r} in {self.root}")
+
+
+def load_objects(root: str | Path | None = None) -> ObjectSet:
+    """Load the object set in ``root`` (default: the set shipped under ``assets/objects``).
+
+    Raises:
+        FileNotFoundError: the folder has no ``objects.json``; the message says how to make one.
+        ValueError: the index is of another version or lists no objects.
+    """
+    root = Path(root) if root is not None else SHIPPED
+    path = root / INDEX_NAME
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{root} has no {INDEX_NAME}: it is not an object set. Build one with "
+            f"'build-assets --source procedural --out {root}' or 'build-assets --source MESH_FOLDER --out {root}'"
+        )
+    index = json.loads(path.read_text())
+    if index.get("index_version") != INDEX_VERSION:
+        raise ValueError(f"{path} has index_version {index.get('index_version')!r}, expected {INDEX_VERSION}; rebuild it")
+    objects = tuple(
+        ObjectEntry(
+            object_id=o["object_id"], split=o["split"], visual=root / o["visual"],
+            parts=tuple(root / p for p in o["parts"]), mass=o["mass"], com=tuple(o["com"]),
+            fullinertia=tuple(o["fullinertia"]), material=o["material"], extent=o["extent"],
+            source=o["source"],
+        )
+        for o in index["objects"]
+    )
+    if not objects:
+        raise ValueError(f"{path} lists no objects")
+    return ObjectSet(root=root, objects=objects)

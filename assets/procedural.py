@@ -1,0 +1,176 @@
+"""Procedural non-convex objects for the workcell, made with trimesh.
+
+    >>> import numpy as np
+    >>> from assets.procedural import make_object
+    >>> mesh, info = make_object(np.random.default_rng(0))
+    >>> info["family"], mesh.is_watertight
+
+Every generator returns a watertight mesh in metres, resting on z = 0, centred on its
+bounding box in x and y. Sizes are drawn so that the widest extent lies between
+``MIN_EXTENT`` and ``MAX_EXTENT``: the gripper's stroke (see ``envs.robot``) closes on some
+of them across some axes and not others, which is what makes random grasps informative.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely.affinity
+import shapely.geometry
+import shapely.ops
+import trimesh
+
+MIN_EXTENT = 0.03  # m, widest extent of the smallest object
+MAX_EXTENT = 0.12  # m, widest extent of the largest object
+
+
+def _extrude(polygon: shapely.geometry.Polygon, height: float) -> trimesh.Trimesh:
+    return trimesh.creation.extrude_polygon(polygon, height)
+
+
+def _star(rng: np.random.Generator) -> trimesh.Trimesh:
+    """A flat prism whose outline is a random star-like polygon."""
+    n = int(rng.integers(5, 10))
+    angles = np.sort(rng.uniform(0, 2 * np.pi, n))
+    radii = rng.uniform(0.4, 1.0, n)
+    points = np.c_[radii * np.cos(angles), radii * np.sin(angles)]
+    poly = shapely.geometry.Polygon(points).buffer(0.08)
+    return _extrude(poly, rng.uniform(0.3, 0.9))
+
+
+def _letter(rng: np.random.Generator) -> trimesh.Trimesh:
+    """An L, T or U extrusion of bars of random width."""
+    w = rng.uniform(0.18, 0.35)
+    kind = rng.choice(["L", "T", "U"])
+    bars = {
+        "L": [(-1, -1, -1 + 2 * w, 1), (-1, -1, 1, -1 + 2 * w)],
+        "T": [(-1, 1 - 2 * w, 1, 1), (-w, -1, w, 1)],
+        "U": [(-1, -1, -1 + 2 * w, 1), (1 - 2 * w, -1, 1, 1), (-1, -1, 1, -1 + 2 * w)],
+    }[kind]
+    poly = shapely.ops.unary_union([shapely.geometry.box(*b) for b in bars])
+    poly = shapely.affinity.scale(poly, 1.0, rng.uniform(0.5, 1.0))
+    return _extrude(poly, rng.uniform(0.3, 0.8))
+
+
+def _ring(rng: np.random.Generator) -> trimesh.Trimesh:
+    """A flat ring lying on the table."""
+    outer = 1.0
+    inner = rng.uniform(0.45, 0.75)
+    poly = shapely.geometry.Point(0, 0).buffer(outer, 24).difference(
+        shapely.geometry.Point(0, 0).buffer(inner, 24)
+    )
+    return _extrude(poly, rng.uniform(0.25, 0.6))
+
+
+def _revolve(profile: np.ndarray) -> trimesh.Trimesh:
+    return trimesh.creation.revolve(profile, sections=20)
+
+
+def _cup(rng: np.random.Generator) -> trimesh.Trimesh:
+    """An open cup: a revolved U-shaped wall profile."""
+    r = 1.0
+    h = rng.uniform(0.8, 1.8)
+    t = rng.uniform(0.12, 0.25)
+    profile = np.array([[0, 0], [r, 0], [r, h], [r - t, h], [r - t, t], [0, t]])
+    return _revolve(profile)
+
+
+def _bottle(rng: np.random.Generator) -> trimesh.Trimesh:
+    """A solid bottle: body, shoulder and neck."""
+    r = 1.0
+    body = rng.uniform(1.2, 2.2)
+    neck_r = rng.uniform(0.3, 0.5)
+    neck = rng.uniform(0.4, 0.9)
+    profile = np.array(
+        [[0, 0], [r, 0], [r, body], [neck_r, body + 0.6], [neck_r, body + 0.6 + neck],
+         [0, body + 0.6 + neck]]
+    )
+    return _revolve(profile)
+
+
+def _union(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    return trimesh.boolean.union(meshes, engine="manifold")
+
+
+def _dumbbell(rng: np.random.Generator) -> trimesh.Trimesh:
+    """Two spheres joined by a bar, lying along x."""
+    r = rng.uniform(0.25, 0.45)
+    bar = trimesh.creation.cylinder(radius=r * rng.uniform(0.3, 0.6), height=2.0 - 2 * r)
+    bar.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    ends = [trimesh.creation.icosphere(2, radius=r * rng.uniform(0.8, 1.2)) for _ in range(2)]
+    ends[0].apply_translation([-1 + r, 0, 0])
+    ends[1].apply_translation([1 - r, 0, 0])
+    return _union([bar, *ends])
+
+
+def _blocks(rng: np.random.Generator) -> trimesh.Trimesh:
+    """A cluster of two to four overlapping boxes."""
+    boxes = []
+    for i in range(int(rng.integers(2, 5))):
+        box = trimesh.creation.box(extents=rng.uniform([0.3, 0.3, 0.3], [1.2, 0.8, 0.8]))
+        box.apply_transform(trimesh.transformations.rotation_matrix(rng.uniform(0, np.pi), [0, 0, 1]))
+        offset = np.zeros(3) if i == 0 else rng.uniform([-0.5, -0.5, 0.0], [0.5, 0.5, 0.3])
+        box.apply_translation(offset)
+        boxes.append(box)
+    return _union(boxes)
+
+
+def _blob(rng: np.random.Generator) -> trimesh.Trimesh:
+    """An irregular lump: a sphere displaced by a few random low-frequency bumps."""
+    mesh = trimesh.creation.icosphere(2, radius=1.0)
+    v = mesh.vertices
+    bumps = rng.normal(size=(4, 3))
+    bumps /= np.linalg.norm(bumps, axis=1, keepdims=True)
+    gain = rng.uniform(-0.35, 0.45, 4)
+    scale = 1.0 + (np.exp(-3.0 * (1 - v @ bumps.T)) * gain).sum(axis=1)
+    mesh.vertices = v * scale[:, None] * rng.uniform([0.6, 0.4, 0.4], [1.0, 0.8, 0.6])
+    return mesh
+
+
+FAMILIES = {
+    "star": _star,
+    "letter": _letter,
+    "ring": _ring,
+    "cup": _cup,
+    "bottle": _bottle,
+    "dumbbell": _dumbbell,
+    "blocks": _blocks,
+    "blob": _blob,
+}
+
+
+def normalise(mesh: trimesh.Trimesh, extent: float) -> tuple[trimesh.Trimesh, float]:
+    """Scale a mesh so its widest extent is ``extent`` (m); rest it on z = 0, centred in x, y.
+
+    Returns the mesh and the scale factor applied.
+    """
+    mesh = mesh.copy()
+    scale = extent / float(np.max(mesh.extents))
+    mesh.apply_scale(scale)
+    lo, hi = mesh.bounds
+    mesh.apply_translation([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
+    return mesh, scale
+
+
+def make_object(rng: np.random.Generator, family: str | None = None) -> tuple[trimesh.Trimesh, dict]:
+    """Draw one procedural object.
+
+    Args:
+        rng: the generator every random choice is drawn from.
+        family: one of ``FAMILIES``, or None to draw one uniformly.
+
+    Returns:
+        The watertight mesh (m) and a dict with its ``family`` and widest ``extent`` (m).
+    """
+    if family is None:
+        family = str(rng.choice(sorted(FAMILIES)))
+    if family not in FAMILIES:
+        raise ValueError(f"unknown object family {family!r}; choose one of {sorted(FAMILIES)}")
+    mesh = FAMILIES[family](rng)
+    # Random tilt about z only: objects are generated to lie stably on their base.
+    mesh.apply_transform(trimesh.transformations.rotation_matrix(rng.uniform(0, 2 * np.pi), [0, 0, 1]))
+    extent = float(rng.uniform(MIN_EXTENT + 0.01, MAX_EXTENT))
+    mesh, _ = normalise(mesh, extent)
+    mesh.merge_vertices()
+    if not mesh.is_watertight:
+        trimesh.repair.fill_holes(mesh)
+    return mesh, {"family": family, "extent": extent}

@@ -1,0 +1,341 @@
+"""The Baxter-like workcell: arm, gripper, fingertip force, table, overhead camera, one object.
+
+    >>> import numpy as np
+    >>> from assets.index import load_objects
+    >>> from envs.workcell import Workcell
+    >>> cell = Workcell(load_objects().objects[0])
+    >>> cell.reset(np.random.default_rng(0))
+    >>> rgb = cell.render_rgb()                      # (256, 256, 3) uint8, arm out of view
+
+The table frame is the world frame: origin at the centre of the table top, z up, metres.
+Everything here is driven through ``follow`` (joint waypoints played back at the control
+rate), so the primitives in ``envs.primitives`` are the only place that says what a grasp,
+a push or a poke is.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from assets.index import ObjectEntry
+from envs.camera import Camera
+
+log = logging.getLogger(__name__)
+
+ASSETS = Path(__file__).resolve().parent.parent / "assets" / "baxter"
+ARM_JOINTS = ("s0", "s1", "e0", "e1", "w0", "w1", "w2")
+FINGER_JOINTS = ("finger_l", "finger_r")
+CONTROL_STEPS = 10  # physics steps per control tick: 10 x 2 ms = 20 ms (50 Hz)
+FINGER_OPEN = 0.045  # m, each finger's travel from the centre line when open
+FINGER_CLOSED = 0.0  # m
+IMAGE_SIZE = 256  # px, full overhead frame
+TCP_TO_TIP = 0.018  # m, from the tcp site down to the lowest point of the fingers (probe)
+# A posture with the hand above the table centre pointing down; IK starts here and its
+# null space is pulled towards it, so solutions stay on one elbow-up branch.
+NOMINAL_Q = np.array([0.397, -1.117, -0.538, 1.805, 0.278, 0.958, 1.313])
+# The arm folded back over its pedestal, outside the camera's view of the table.
+HOME_Q = np.array([-1.5, -0.8, 0.0, 1.8, 0.0, 0.6, 0.0])
+OBJECT_REGION = 0.15  # m: objects are dropped with their centre in [-0.15, 0.15]^2
+
+_GL_LOGGED = False
+
+
+class PhysicsError(RuntimeError):
+    """The simulation diverged; the message names MuJoCo's warning. Discard the episode."""
+
+
+class IKError(ValueError):
+    """An end-effector target the arm cannot reach; the message gives target and residual."""
+
+
+def _log_gl_renderer() -> None:
+    global _GL_LOGGED
+    if _GL_LOGGED:
+        return
+    _GL_LOGGED = True
+    try:
+        from OpenGL import GL
+
+        log.info("GL_RENDERER: %s (MUJOCO_GL=%s)", GL.glGetString(GL.GL_RENDERER).decode(),
+                 __import__("os").environ.get("MUJOCO_GL"))
+    except Exception as err:  # logging only; rendering itself reports real failures
+        log.info("GL_RENDERER unknown (%s)", err)
+
+
+def top_down_rotation(yaw: float) -> np.ndarray:
+    """(3, 3) hand orientation pointing down, fingers closing along (cos yaw, sin yaw, 0)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.column_stack([[-s, c, 0.0], [c, s, 0.0], [0.0, 0.0, -1.0]])
+
+
+def build_model(obj: ObjectEntry | None) -> mujoco.MjModel:
+    """Compile the workcell, with ``obj`` as a free body named 'object' (or no object)."""
+    spec = mujoco.MjSpec.from_file(str(ASSETS / "scene.xml"))
+    if obj is not None:
+        body = spec.worldbody.add_body(name="object", pos=[0, 0, 0])
+        body.add_freejoint(name="object")
+        body.mass = obj.mass
+        body.ipos = list(obj.com)
+        body.fullinertia = list(obj.fullinertia)
+        body.explicitinertial = True
+        mat = obj.material
+        spec.add_mesh(name="object_visual", file=str(obj.visual))
+        body.add_geom(name="object_visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="object_visual",
+                      contype=0, conaffinity=0, group=2, rgba=mat["rgba"], density=0)
+        for i, part in enumerate(obj.parts):
+            spec.add_mesh(name=f"object_part{i}", file=str(part))
+            body.add_geom(name=f"object_part{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"object_part{i}",
+                          group=3, rgba=[0, 0, 0, 0], density=0, condim=4,
+                          friction=[mat["friction"], 0.01, 0.0001], solref=mat["solref"],
+                          solimp=list(mat["solimp"]) + [0.5, 2.0])
+    return spec.compile()
+
+
+class Workcell:
+    """One simulated workcell holding one object.
+
+    Args:
+        obj: the object on the table (None for an empty table).
+        image_size: side of the square overhead frame, px.
+    """
+
+    def __init__(self, obj: ObjectEntry | None, image_size: int = IMAGE_SIZE):
+        self.obj = obj
+        self.model = build_model(obj)
+        self.data = mujoco.MjData(self.model)
+        self._ik = mujoco.MjData(self.model)
+        m = self.model
+        self.arm_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in ARM_JOINTS])
+        self.arm_dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in ARM_JOINTS])
+        self.arm_act = np.array([m.actuator(j).id for j in ARM_JOINTS])
+        self.finger_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in FINGER_JOINTS])
+        self.finger_act = np.array([m.actuator(j).id for j in FINGER_JOINTS])
+        self.arm_range = m.jnt_range[[m.joint(j).id for j in ARM_JOINTS]].copy()
+        self.tcp = m.site("tcp").id
+        self.probe_tip = m.site("probe_tip").id
+        self.sensor = {name: m.sensor_adr[m.sensor(name).id] for name in ("pad_l", "pad_r", "probe")}
+        self.object_body = m.body("object").id if obj is not None else -1
+        self.object_qpos = m.jnt_qposadr[m.joint("object").id] if obj is not None else -1
+        self.object_geoms = {g for g in range(m.ngeom) if m.geom_bodyid[g] == self.object_body}
+        self.table_geom = m.geom("table").id
+        self.image_size = image_size
+        self._renderer: mujoco.Renderer | None = None
+        mujoco.mj_forward(m, self.data)
+        self.camera = Camera.from_model(m, self.data, "overhead", image_size, image_size)
+        self.n_steps = 0  # physics steps taken, for the physics-floor benchmark
+        self.step_seconds = 0.0
+
+    # ------------------------------------------------------------------ state
+    def reset(self, rng: np.random.Generator, pose: tuple[float, float, float] | None = None,
+              settle: float = 0.2) -> tuple[float, float, float]:
+        """Arm home, gripper open, object dropped at ``pose`` = (x m, y m, yaw rad) or a random one.
+
+        Returns the pose used. The object is set on the table in its resting orientation
+        (as built) and left to settle for ``settle`` s.
+        """
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        self.set_arm(HOME_Q, open_gripper=True)
+        if pose is None:
+            x, y = rng.uniform(-OBJECT_REGION, OBJECT_REGION, 2)
+            pose = (float(x), float(y), float(rng.uniform(0, 2 * np.pi)))
+        if self.obj is not None:
+            a = self.object_qpos
+            d.qpos[a:a + 3] = [pose[0], pose[1], 0.002]
+            d.qpos[a + 3:a + 7] = [np.cos(pose[2] / 2), 0, 0, np.sin(pose[2] / 2)]
+        mujoco.mj_forward(m, d)
+        self.run(settle)
+        return pose
+
+    def set_arm(self, q: np.ndarray, open_gripper: bool | None = None) -> None:
+        """Place the arm at joint angles ``q`` (rad) at rest, with the servos holding it there."""
+        d = self.data
+        d.qpos[self.arm_qpos] = q
+        d.qvel[self.arm_dof] = 0
+        d.ctrl[self.arm_act] = q
+        if open_gripper is not None:
+            w = FINGER_OPEN if open_gripper else FINGER_CLOSED
+            d.qpos[self.finger_qpos] = w
+            d.ctrl[self.finger_act] = w
+        mujoco.mj_forward(self.model, d)
+
+    def object_pose(self) -> np.ndarray:
+        """(7,) object position (m) and quaternion (w, x, y, z) in the table frame."""
+        a = self.object_qpos
+        return self.data.qpos[a:a + 7].copy()
+
+    def object_height(self) -> float:
+        """Current top of the object above the table, m, from its contact geoms' AABBs."""
+        d = self.data
+        return float(max(d.geom_xpos[g][2] + self.model.geom_rbound[g] for g in self.object_geoms))
+
+    def finger_opening(self) -> float:
+        """Distance between the finger pads, m."""
+        return float(self.data.qpos[self.finger_qpos].sum())
+
+    def touch(self) -> dict[str, float]:
+        """Normal force (N) on each fingertip pad and on the poke probe."""
+        return {k: float(self.data.sensordata[a]) for k, a in self.sensor.items()}
+
+    def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.data.site_xpos[self.tcp].copy(), self.data.site_xmat[self.tcp].reshape(3, 3).copy()
+
+    # ------------------------------------------------------------------ physics
+    def step(self, n: int) -> None:
+        """Advance ``n`` physics steps; raise PhysicsError if MuJoCo warned (e.g. diverged)."""
+        m, d = self.model, self.data
+        before = [w.number for w in d.warning]
+        t_expected = d.time + n * m.opt.timestep
+        import time as _time
+
+        t0 = _time.perf_counter()
+        mujoco.mj_step(m, d, n)
+        self.step_seconds += _time.perf_counter() - t0
+        self.n_steps += n
+        # MuJoCo resets a diverged state itself (so NaNs never show); a warning counter
+        # that grew, or a clock that went back, is how the divergence is seen.
+        for i, w in enumerate(d.warning):
+            if w.number > before[i]:
+                raise PhysicsError(f"MuJoCo warning {mujoco.mjtWarning(i).name} at t={d.time:.3f} s")
+        if d.time < t_expected - 0.5 * m.opt.timestep:
+            raise PhysicsError(f"simulation was reset at t={d.time:.3f} s (diverged)")
+
+    def run(self, duration: float) -> None:
+        """Hold the current controls for ``duration`` s."""
+        self.step(max(1, int(round(duration / self.model.opt.timestep))))
+
+    def follow(self, waypoints: np.ndarray, duration: float,
+               on_tick: Callable[[], bool | None] | None = None, linear: bool = False,
+               tick_steps: int = CONTROL_STEPS) -> bool:
+        """Play joint waypoints (K, 7) rad back over ``duration`` s.
+
+        Timing is min-jerk (smooth start and stop), or constant speed along the path when
+        ``linear``; the targets change every ``tick_steps`` physics steps.
+
+        The servos' targets move along the piecewise-linear joint path from the first to the
+        last waypoint; the first should be where the targets are now. ``on_tick`` runs after
+        every control tick; returning True stops the motion there (the arm holds its current
+        target). Returns whether it was stopped early.
+        """
+        waypoints = np.atleast_2d(waypoints)
+        seg = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        total = cum[-1]
+        ticks = max(1, int(round(duration / (tick_steps * self.model.opt.timestep))))
+        for k in range(1, ticks + 1):
+            s = k / ticks
+            if not linear:
+                s = 10 * s**3 - 15 * s**4 + 6 * s**5  # min-jerk
+            if total > 0:
+                dist = s * total
+                i = min(int(np.searchsorted(cum, dist, side="right")) - 1, len(seg) - 1)
+                frac = (dist - cum[i]) / seg[i] if seg[i] > 0 else 1.0
+                q = waypoints[i] + frac * (waypoints[i + 1] - waypoints[i])
+            else:
+                q = waypoints[-1]
+            self.data.ctrl[self.arm_act] = q
+            self.step(tick_steps)
+            if on_tick is not None and on_tick():
+                return True
+        return False
+
+    def gripper(self, opening: float, duration: float = 0.25) -> None:
+        """Command each finger to ``opening`` m from the centre line, force-limited, and wait."""
+        self.data.ctrl[self.finger_act] = opening
+        self.run(duration)
+
+    # ------------------------------------------------------------------ kinematics
+    def solve_ik(self, pos: np.ndarray, yaw: float, seed: np.ndarray | None = None,
+                 site: str = "tcp", tol: float = 5e-4, max_iters: int = 200, flip: bool = True) -> np.ndarray:
+        """Joint angles (7,) rad that put ``site`` at ``pos`` (m), pointing down at ``yaw`` rad.
+
+        Damped least squares on the site Jacobian, joint limits clamped, null space pulled
+        towards ``NOMINAL_Q``. A parallel gripper is symmetric, so ``yaw`` and ``yaw + pi``
+        are both tried when the first fails (unless ``flip`` is False, for a site on one finger).
+
+        Raises:
+            IKError: neither orientation is reachable within ``tol``.
+        """
+        pos = np.asarray(pos, dtype=float)
+        best = None
+        for y in (yaw, yaw + np.pi) if flip else (yaw,):
+            q, err = self._dls(pos, top_down_rotation(y), seed, site, tol, max_iters)
+            if err < tol:
+                return q
+            best = err if best is None else min(best, err)
+        raise IKError(f"IK cannot reach {site} at ({pos[0]:.3f}, {pos[1]:.3f}, {pos[2]:.3f}) m, "
+                      f"yaw {np.rad2deg(yaw):.0f} deg: residual {best * 1000:.1f} mm")
+
+    def _dls(self, pos, rot, seed, site, tol, max_iters) -> tuple[np.ndarray, float]:
+        m, d = self.model, self._ik
+        sid = m.site(site).id
+        q = (NOMINAL_Q if seed is None else np.asarray(seed)).copy()
+        d.qpos[self.finger_qpos] = self.data.qpos[self.finger_qpos]  # sites on the fingers move with them
+        lo, hi = self.arm_range[:, 0], self.arm_range[:, 1]
+        jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        err = np.inf
+        for _ in range(max_iters):
+            d.qpos[self.arm_qpos] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            e_pos = pos - d.site_xpos[sid]
+            cur = d.site_xmat[sid].reshape(3, 3)
+            e_rot = 0.5 * np.cross(cur, rot, axis=0).sum(axis=1)
+            err = max(float(np.linalg.norm(e_pos)), 0.05 * float(np.linalg.norm(e_rot)))
+            if err < tol * 0.5:
+                break
+            mujoco.mj_jacSite(m, d, jacp, jacr, sid)
+            J = np.vstack([jacp[:, self.arm_dof], jacr[:, self.arm_dof]])
+            e = np.concatenate([e_pos, e_rot])
+            JJt = J @ J.T + 1e-4 * np.eye(6)
+            dq = J.T @ np.linalg.solve(JJt, e)
+            null = np.eye(7) - J.T @ np.linalg.solve(JJt, J)
+            dq += null @ (0.1 * (NOMINAL_Q - q))
+            q = np.clip(q + np.clip(dq, -0.3, 0.3), lo, hi)
+        return q, err
+
+    def line_waypoints(self, start: np.ndarray, end: np.ndarray, yaw: float, seed: np.ndarray,
+                       spacing: float = 0.02) -> np.ndarray:
+        """Joint waypoints (K, 7) moving the tcp on a straight line, ``spacing`` m apart."""
+        n = max(1, int(np.ceil(np.linalg.norm(np.asarray(end) - start) / spacing)))
+        qs, q = [], seed
+        for s in np.linspace(0, 1, n + 1):
+            q = self.solve_ik(np.asarray(start) + s * (np.asarray(end) - start), yaw, seed=q, flip=False)
+            qs.append(q)
+        return np.array(qs)
+
+    # ------------------------------------------------------------------ camera
+    @property
+    def renderer(self) -> mujoco.Renderer:
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, self.image_size, self.image_size)
+            _log_gl_renderer()
+        return self._renderer
+
+    def render_rgb(self) -> np.ndarray:
+        """(H, W, 3) uint8 overhead RGB."""
+        r = self.renderer
+        r.update_scene(self.data, "overhead")
+        return r.render().copy()
+
+    def render_height(self) -> np.ndarray:
+        """(H, W) float32 height above the table (m) seen by the overhead camera (from depth)."""
+        r = self.renderer
+        r.enable_depth_rendering()
+        try:
+            r.update_scene(self.data, "overhead")
+            depth = r.render()
+        finally:
+            r.disable_depth_rendering()
+        # The camera looks straight down, so z-depth maps to height directly.
+        return (self.camera.t[2] - depth).astype(np.float32)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

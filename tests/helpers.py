@@ -1,0 +1,26 @@
+"""Shared fixtures' builders: a plain box as an object entry, for tests with a known answer."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import trimesh
+
+from assets.build import mass_properties
+from assets.index import ObjectEntry
+from assets.materials import draw_material
+
+
+def box_object(folder: Path, size=(0.04, 0.06, 0.05), material: str = "wood") -> ObjectEntry:
+    """A box of ``size`` (m) resting on z = 0, as ``build-assets`` would describe it."""
+    import numpy as np
+
+    mesh = trimesh.creation.box(extents=size)
+    mesh.apply_translation([0, 0, size[2] / 2])
+    folder.mkdir(parents=True, exist_ok=True)
+    mesh.export(folder / "box.stl")
+    mat = draw_material(np.random.default_rng(0), material)
+    props = mass_properties(mesh, [mesh], mat["density"])
+    return ObjectEntry(object_id="box", split="test", visual=folder / "box.stl", parts=(folder / "box.stl",),
+                       mass=props["mass"], com=tuple(props["com"]), fullinertia=tuple(props["fullinertia"]),
+                       material=mat, extent=max(size), source="test box")
