@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import mujoco
 import numpy as np
 
@@ -76,6 +77,18 @@ class Camera:
         rays = rays_cam @ self.R.T
         s = (z - self.t[2]) / rays[:, 2]
         return (self.t + s[:, None] * rays)[:, :2]
+
+    def crop(self, image: np.ndarray, center_xy: np.ndarray, size: float, out: int = 64) -> np.ndarray:
+        """A square window of ``size`` m on the table centred on ``center_xy`` (m), resized to
+        (out, out). Axes stay those of the image (right = +x, up = +y). Outside the frame
+        the border pixels are repeated."""
+        u, v = self.table_to_pixel(np.asarray(center_xy, dtype=float)[None])[0]
+        half = 0.5 * size / self.metres_per_pixel  # px
+        scale = out / (2 * half)
+        # Map the window [u-half, u+half] x [v-half, v+half] onto [0, out) x [0, out).
+        M = np.array([[scale, 0, -(u - half) * scale], [0, scale, -(v - half) * scale]])
+        interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+        return cv2.warpAffine(image, M, (out, out), flags=interp, borderMode=cv2.BORDER_REPLICATE)
 
     def to_dict(self) -> dict:
         return {"K": self.K.tolist(), "R": self.R.tolist(), "t": self.t.tolist(),

@@ -24,6 +24,7 @@ import numpy as np
 
 from assets.index import ObjectEntry
 from envs.camera import Camera
+from envs.render import OffscreenRenderer
 
 log = logging.getLogger(__name__)
 
@@ -124,7 +125,7 @@ class Workcell:
         self.object_geoms = {g for g in range(m.ngeom) if m.geom_bodyid[g] == self.object_body}
         self.table_geom = m.geom("table").id
         self.image_size = image_size
-        self._renderer: mujoco.Renderer | None = None
+        self._renderer: OffscreenRenderer | None = None
         mujoco.mj_forward(m, self.data)
         self.camera = Camera.from_model(m, self.data, "overhead", image_size, image_size)
         self.n_steps = 0  # physics steps taken, for the physics-floor benchmark
@@ -311,29 +312,20 @@ class Workcell:
 
     # ------------------------------------------------------------------ camera
     @property
-    def renderer(self) -> mujoco.Renderer:
+    def renderer(self) -> OffscreenRenderer:
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.model, self.image_size, self.image_size)
+            self._renderer = OffscreenRenderer(self.model, self.image_size, self.image_size, "overhead")
             _log_gl_renderer()
         return self._renderer
 
     def render_rgb(self) -> np.ndarray:
         """(H, W, 3) uint8 overhead RGB."""
-        r = self.renderer
-        r.update_scene(self.data, "overhead")
-        return r.render().copy()
+        return self.renderer.rgb(self.data)
 
     def render_height(self) -> np.ndarray:
         """(H, W) float32 height above the table (m) seen by the overhead camera (from depth)."""
-        r = self.renderer
-        r.enable_depth_rendering()
-        try:
-            r.update_scene(self.data, "overhead")
-            depth = r.render()
-        finally:
-            r.disable_depth_rendering()
         # The camera looks straight down, so z-depth maps to height directly.
-        return (self.camera.t[2] - depth).astype(np.float32)
+        return (self.camera.t[2] - self.renderer.depth(self.data)).astype(np.float32)
 
     def close(self) -> None:
         if self._renderer is not None:

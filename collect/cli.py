@@ -1,0 +1,283 @@
+"""`collect`: self-supervised grasp, push or poke episodes into sharded HDF5 files.
+
+    $ collect --task grasp --n 40000 --out data
+    $ collect --task push --n 5000 --out data --split test --workers 2
+
+Episodes ``[i * shard_size, (i + 1) * shard_size)`` make shard ``{task}-{split}-{i:05d}.h5``.
+Each episode's seed is a function of (seed, task, episode index) alone, so the data do not
+depend on ``--workers`` and an interrupted run resumes by writing only missing shards.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import dataclasses
+import json
+import logging
+import multiprocessing
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class CollectConfig:
+    task: str
+    """'grasp', 'push' or 'poke'."""
+    n: int
+    """Episodes to run (discarded ones count: a shard holds at most shard_size rows)."""
+    out: str
+    """Output folder; several tasks and splits may share one."""
+    objects: str | None = None
+    """Object set folder (default: the shipped set)."""
+    split: str = "train"
+    """Which objects: 'train', or 'test' (novel objects, for evaluation)."""
+    workers: int = 0
+    """Processes; 0 = one per core. Does not change the data."""
+    seed: int = 0
+    """Base seed of every episode."""
+    shard_size: int = 200
+    """Episodes per shard file."""
+    save_images: bool = False
+    """Also store the full overhead frames (256x256) of every episode."""
+    overwrite: bool = False
+    """Replace what DIR holds for this task and split if it was made with another config."""
+
+    def __post_init__(self):
+        from collect.schema import TASKS
+
+        if self.task not in TASKS:
+            raise ValueError(f"unknown task {self.task!r}; choose one of {', '.join(TASKS)}")
+        if self.n < 1:
+            raise ValueError(f"--n must be at least 1, got {self.n}")
+        if self.split not in ("train", "test"):
+            raise ValueError(f"--split must be 'train' or 'test', got {self.split!r}")
+        if self.workers < 0:
+            raise ValueError(f"--workers must be >= 0 (0 = one per core), got {self.workers}")
+        if self.shard_size < 1:
+            raise ValueError(f"--shard-size must be at least 1, got {self.shard_size}")
+
+    def data_fields(self) -> dict:
+        """The fields that decide the data; workers and overwrite do not."""
+        d = dataclasses.asdict(self)
+        for k in ("workers", "overwrite"):
+            d.pop(k)
+        d["objects"] = str(Path(self.objects).resolve()) if self.objects else "shipped"
+        return d
+
+
+def shard_name(task: str, split: str, i: int) -> str:
+    return f"{task}-{split}-{i:05d}.h5"
+
+
+# ---------------------------------------------------------------- worker side
+_WORKER: dict = {}
+
+
+def _init_worker(objects_root: str | None, split: str) -> None:
+    import envs  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
+    from assets.index import load_objects
+
+    _WORKER["objects"] = load_objects(objects_root).split(split)
+    _WORKER["cells"] = {}
+
+
+def _cell(obj):
+    from envs.workcell import Workcell
+
+    cells = _WORKER["cells"]
+    if obj.object_id not in cells:
+        cells[obj.object_id] = Workcell(obj)
+    return cells[obj.object_id]
+
+
+def _run_shard(args: tuple[CollectConfig, int, str]) -> dict:
+    cfg, index, out = args
+    from collect import schema as S
+    from collect.episodes import EPISODES, Discard, episode_seed
+    from collect.writer import ShardWriter
+
+    objects = _WORKER["objects"]
+    first = index * cfg.shard_size
+    last = min(first + cfg.shard_size, cfg.n)
+    path = Path(out) / shard_name(cfg.task, cfg.split, index)
+    discarded: collections.Counter = collections.Counter()
+    successes = 0
+    step_s = 0.0
+    steps = 0
+    writer = ShardWriter(path, cfg.task, cfg.split, {})
+    t0 = time.perf_counter()
+    for i in range(first, last):
+        seed = episode_seed(cfg.seed, cfg.task, i)
+        rng = np.random.default_rng(seed)
+        obj = objects[int(rng.integers(len(objects)))]
+        cell = _cell(obj)
+        s0, n0 = cell.step_seconds, cell.n_steps
+        try:
+            row = EPISODES[cfg.task](cell, rng, cfg.save_images)
+        except Discard as err:
+            discarded[str(err)] += 1
+            continue
+        finally:
+            step_s += cell.step_seconds - s0
+            steps += cell.n_steps - n0
+        row[S.EPISODE_SEED] = np.int64(seed)
+        row[S.EPISODE_INDEX] = np.int64(i)
+        successes += int(row.get(S.SUCCESS, 0))
+        writer.add(row)
+    stats = {"episodes": last - first, "rows": len(writer.rows), "successes": successes,
+             "discarded": dict(discarded), "seconds": time.perf_counter() - t0,
+             "step_seconds": step_s, "physics_steps": steps}
+    writer.attrs = {S.ATTR_CONFIG: cfg.data_fields(), S.ATTR_STATS: stats, S.ATTR_FIRST_EPISODE: first}
+    writer.finalize()
+    return {"shard": path.name, **stats}
+
+
+# ---------------------------------------------------------------- driver side
+def _read_stats(path: Path) -> dict | None:
+    """Stats of a finished shard, or None if the file is not one."""
+    import h5py
+
+    from collect import schema as S
+
+    try:
+        with h5py.File(path, "r") as f:
+            if not f.attrs.get(S.ATTR_COMPLETE, False):
+                return None
+            return {"shard": path.name, **json.loads(f.attrs[S.ATTR_STATS])}
+    except OSError:
+        return None
+
+
+def _prepare_out(cfg: CollectConfig) -> Path:
+    out = Path(cfg.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise ValueError(f"cannot write to --out {cfg.out!r}: {err.strerror}") from None
+    config_path = out / f"collect-{cfg.task}-{cfg.split}.json"
+    pattern = f"{cfg.task}-{cfg.split}-*.h5"
+    if config_path.exists():
+        old = json.loads(config_path.read_text())
+        if old != cfg.data_fields():
+            if not cfg.overwrite:
+                diff = {k: (old.get(k), v) for k, v in cfg.data_fields().items() if old.get(k) != v}
+                raise ValueError(
+                    f"{out} holds {cfg.task}/{cfg.split} data made with another config "
+                    f"(old, new: {diff}); use another --out, the same settings, or --overwrite")
+            for p in out.glob(pattern):
+                p.unlink()
+    for p in out.glob(f".{pattern}.tmp"):
+        p.unlink()  # left by a killed run
+    tmp = config_path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(cfg.data_fields(), indent=1))
+    os.replace(tmp, config_path)
+    return out
+
+
+def run(cfg: CollectConfig) -> dict:
+    """Collect (or finish collecting) the episodes of ``cfg``; returns the summary."""
+    from assets.index import load_objects
+
+    objects = load_objects(cfg.objects).split(cfg.split)  # fails early on a bad folder
+    if not objects:
+        raise ValueError(f"the object set has no {cfg.split!r} objects")
+    out = _prepare_out(cfg)
+    n_shards = -(-cfg.n // cfg.shard_size)
+    done, todo = [], []
+    for i in range(n_shards):
+        stats = _read_stats(out / shard_name(cfg.task, cfg.split, i))
+        (done.append(stats) if stats else todo.append(i))
+    start = time.perf_counter()
+    workers = min(cfg.workers or os.cpu_count() or 1, max(1, len(todo)))
+    results = list(done)
+    from tqdm import tqdm
+
+    bar = tqdm(total=cfg.n, initial=sum(s["episodes"] for s in done), unit="ep", desc=f"collect {cfg.task}",
+               disable=not sys.stderr.isatty(), smoothing=0.1)
+
+    def record(r: dict) -> None:
+        results.append(r)
+        bar.update(r["episodes"])
+        rows = sum(x["rows"] for x in results)
+        if cfg.task == "grasp" and rows:
+            bar.set_postfix(success=f"{sum(x['successes'] for x in results) / rows:.1%}")
+        log.debug("shard %s: %d rows in %.1f s", r["shard"], r["rows"], r["seconds"])
+
+    jobs = [(cfg, i, str(out)) for i in todo]
+    if workers == 1:
+        _init_worker(cfg.objects, cfg.split)
+        for job in jobs:
+            record(_run_shard(job))
+    elif jobs:
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg.objects, cfg.split)) as pool:
+            for r in pool.imap_unordered(_run_shard, jobs):
+                record(r)
+    bar.close()
+    wall = time.perf_counter() - start
+    ran = [r for r in results if r["shard"] not in {d["shard"] for d in done}]
+    discarded: collections.Counter = collections.Counter()
+    for r in results:
+        discarded.update(r["discarded"])
+    rows = sum(r["rows"] for r in results)
+    ran_episodes = sum(r["episodes"] for r in ran)
+    summary = {
+        "task": cfg.task, "split": cfg.split, "episodes": cfg.n, "written": rows,
+        "successes": sum(r["successes"] for r in results) if cfg.task == "grasp" else None,
+        "success_rate": (sum(r["successes"] for r in results) / rows) if cfg.task == "grasp" and rows else None,
+        "discarded": dict(discarded), "shards": len(results), "shards_resumed": len(done),
+        "wall_seconds": wall, "episodes_per_second": ran_episodes / wall if wall > 0 and ran_episodes else None,
+        "physics_seconds": sum(r["step_seconds"] for r in ran),
+        "worker_seconds": sum(r["seconds"] for r in ran), "workers": workers,
+        "config": cfg.data_fields(),
+    }
+    if summary["physics_seconds"]:
+        summary["worker_time_over_physics"] = summary["worker_seconds"] / summary["physics_seconds"]
+    tmp = out / f".summary-{cfg.task}-{cfg.split}.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=1))
+    os.replace(tmp, out / f"summary-{cfg.task}-{cfg.split}.json")
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="collect", description=__doc__.split("\n\n")[0])
+    p.add_argument("--task", required=True, help="grasp, push or poke")
+    p.add_argument("--n", type=int, required=True, help="episodes to run")
+    p.add_argument("--out", default="data", help="output folder (default: data)")
+    p.add_argument("--objects", default=None, help="object set folder (default: the shipped set)")
+    p.add_argument("--split", default="train", help="train or test objects")
+    p.add_argument("--workers", type=int, default=0, help="processes, 0 = one per core")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--shard-size", type=int, default=200)
+    p.add_argument("--save-images", action="store_true", help="also store full 256x256 frames")
+    p.add_argument("--overwrite", action="store_true")
+    args = p.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        cfg = CollectConfig(task=args.task, n=args.n, out=args.out, objects=args.objects, split=args.split,
+                            workers=args.workers, seed=args.seed, shard_size=args.shard_size,
+                            save_images=args.save_images, overwrite=args.overwrite)
+        s = run(cfg)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"collect: error: {err}", file=sys.stderr)
+        return 2
+    rate = f", success {s['success_rate']:.1%}" if s["success_rate"] is not None else ""
+    eps = f"{s['episodes_per_second']:.1f} episodes/s" if s["episodes_per_second"] else "nothing left to run"
+    print(f"collect {s['task']}/{s['split']}: {s['written']} of {s['episodes']} episodes written{rate}; "
+          f"discarded {sum(s['discarded'].values())} {s['discarded'] or ''}; {s['wall_seconds']:.1f} s, {eps}"
+          f" -> {Path(cfg.out) / ('summary-%s-%s.json' % (cfg.task, cfg.split))}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

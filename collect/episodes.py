@@ -1,0 +1,178 @@
+"""One self-supervised episode of each task: what the robot sees, tries, and records.
+
+    >>> cell = Workcell(obj)
+    >>> row = grasp_episode(cell, np.random.default_rng(seed))   # dict of dataset fields
+
+Each function resets the workcell from the generator, senses the scene through the
+overhead camera only (the object's pose is recorded, never used to choose the action),
+runs one primitive from ``envs.primitives`` and returns the row to store. An episode that
+cannot count raises ``Discard`` with the reason.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from collect import schema as S
+from envs.primitives import grasp, poke, push
+from envs.workcell import IKError, PhysicsError, Workcell
+
+MASK_HEIGHT = 0.003  # m: a pixel seen higher than this above the table is the object
+TABLE_HALF = 0.45  # m, half the table's side
+PUSH_GAP = 0.02  # m, free space between the fingers and the object's silhouette at the start
+PUSH_LENGTH = (0.03, 0.10)  # m, how far past the silhouette's edge a push continues
+PUSH_HEIGHT = (0.005, 0.03)  # m, z_push_height: the fingers' lowest point above the table
+PUSH_REACH = 0.22  # m, start and end of a push stay inside [-0.22, 0.22]^2
+PUSH_MISS = 1.3  # lateral offsets up to 1.3 x the half-width: some pushes miss, as in the real data
+
+
+class Discard(Exception):
+    """An episode that must not be written; str(err) is the reason counted in the summary."""
+
+
+def object_mask(height: np.ndarray) -> np.ndarray:
+    """(H, W) bool: pixels where the camera sees something above the table."""
+    return height > MASK_HEIGHT
+
+
+def sample_on_mask(cell: Workcell, mask: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A uniformly drawn point of the object's image region: (table xy m, pixel uv)."""
+    rows, cols = np.nonzero(mask)
+    if len(rows) == 0:
+        raise Discard("object not visible")
+    k = int(rng.integers(len(rows)))
+    uv = np.array([cols[k], rows[k]], dtype=float) + rng.uniform(0, 1, 2)
+    return cell.camera.pixel_to_table(uv[None])[0], uv
+
+
+def mask_points(cell: Workcell, mask: np.ndarray) -> np.ndarray:
+    """(M, 2) table xy (m) of the mask's pixel centres."""
+    rows, cols = np.nonzero(mask)
+    if len(rows) == 0:
+        raise Discard("object not visible")
+    return cell.camera.pixel_to_table(np.c_[cols + 0.5, rows + 0.5])
+
+
+def _check_on_table(cell: Workcell) -> None:
+    p = cell.object_pose()
+    if abs(p[0]) > TABLE_HALF or abs(p[1]) > TABLE_HALF or p[2] < -0.05:
+        raise Discard("object left the table")
+
+
+def _guarded(fn, *args):
+    try:
+        return fn(*args)
+    except PhysicsError as err:
+        raise Discard(f"diverged: {str(err).split(' at ')[0]}") from None
+    except IKError:
+        raise Discard("target unreachable") from None
+
+
+def _scene(cell: Workcell, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    _guarded(cell.reset, rng)
+    _check_on_table(cell)
+    return cell.render_rgb(), object_mask(cell.render_height())
+
+
+def _common(cell: Workcell, pose: np.ndarray) -> dict:
+    return {S.OBJECT_ID: cell.obj.object_id, S.OBJECT_POSE: pose.astype(np.float32)}
+
+
+def grasp_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = False) -> dict:
+    """Drop the object, sample a point on its image region and one of 18 angles, grasp."""
+    rgb, mask = _scene(cell, rng)
+    pose = cell.object_pose()
+    xy, uv = sample_on_mask(cell, mask, rng)
+    angle_index = int(rng.integers(S.N_ANGLES))
+    outcome = _guarded(grasp, cell, float(xy[0]), float(xy[1]), np.deg2rad(S.ANGLE_STEP_DEG * angle_index))
+    _check_on_table(cell)
+    row = _common(cell, pose) | {
+        S.PATCH: cell.camera.crop(rgb, xy, S.PATCH_SIZE, S.IMAGE_SIZE),
+        S.ANGLE_INDEX: angle_index,
+        S.SUCCESS: int(outcome.success),
+        S.GRASP_XY: xy.astype(np.float32),
+        S.GRASP_PIXEL: uv.astype(np.float32),
+        S.GRASP_REASON: S.GRASP_REASONS.index(outcome.reason),
+    }
+    if save_images:
+        row[S.FULL_IMAGE] = rgb
+    return row
+
+
+def sample_push(cell: Workcell, mask: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float]:
+    """A push toward the object seen in ``mask``: (start xy, final xy, height z), m.
+
+    The direction is uniform; the start lies PUSH_GAP behind the silhouette's back edge,
+    offset sideways by up to PUSH_MISS half-widths (so some pushes miss); the push goes on
+    PUSH_LENGTH past the silhouette's near edge. Directions that would leave the reach are
+    redrawn.
+    """
+    pts = mask_points(cell, mask)
+    centre = pts.mean(axis=0)
+    for _ in range(20):
+        phi = rng.uniform(0, 2 * np.pi)
+        u = np.array([np.cos(phi), np.sin(phi)])
+        n = np.array([-u[1], u[0]])
+        rel = pts - centre
+        back = float(-(rel @ u).min())  # extent behind the centre along -u
+        half_width = float(np.abs(rel @ n).max())
+        offset = rng.uniform(-PUSH_MISS, PUSH_MISS) * half_width
+        start = centre - u * (back + PUSH_GAP) + n * offset
+        final = start + u * (PUSH_GAP + rng.uniform(*PUSH_LENGTH))
+        if np.all(np.abs(start) <= PUSH_REACH) and np.all(np.abs(final) <= PUSH_REACH):
+            return start, final, float(rng.uniform(*PUSH_HEIGHT))
+    raise Discard("no push within reach")
+
+
+def push_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = False) -> dict:
+    """Object at rest, image, a sampled contact push, image again once the object settled."""
+    rgb, mask = _scene(cell, rng)
+    before = cell.object_pose()
+    centre = mask_points(cell, mask).mean(axis=0)
+    start, final, z = sample_push(cell, mask, rng)
+    outcome = _guarded(push, cell, float(start[0]), float(start[1]), float(final[0]), float(final[1]), z)
+    _check_on_table(cell)
+    rgb_end = cell.render_rgb()
+    row = _common(cell, before) | {
+        S.IMAGE_BEGIN: cell.camera.crop(rgb, centre, S.PUSH_WINDOW, S.IMAGE_SIZE),
+        S.IMAGE_END: cell.camera.crop(rgb_end, centre, S.PUSH_WINDOW, S.IMAGE_SIZE),
+        S.ACTION: np.array([*start, *final, z], dtype=np.float32),
+        S.WINDOW_CENTER: centre.astype(np.float32),
+        S.CONTACT: int(outcome.contact),
+        S.POSE_AFTER: outcome.pose_after.astype(np.float32),
+    }
+    if save_images:
+        row[S.FULL_IMAGE], row[S.FULL_IMAGE_END] = rgb, rgb_end
+    return row
+
+
+def poke_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = False) -> dict:
+    """Object at rest, image, a press with the fingertip probe at a point on the object."""
+    rgb, mask = _scene(cell, rng)
+    pose = cell.object_pose()
+    # Poke away from the silhouette's rim, where the seen height is that of a face.
+    inner = mask & np.roll(mask, 2, 0) & np.roll(mask, -2, 0) & np.roll(mask, 2, 1) & np.roll(mask, -2, 1)
+    xy, _ = sample_on_mask(cell, inner if inner.any() else mask, rng)
+    outcome = _guarded(poke, cell, float(xy[0]), float(xy[1]))
+    _check_on_table(cell)
+    row = _common(cell, pose) | {
+        S.IMAGE: cell.camera.crop(rgb, xy, S.POKE_WINDOW, S.IMAGE_SIZE),
+        S.RESPONSE: np.array(outcome.response, dtype=np.float32),
+        S.FORCE: outcome.force,
+        S.DEPTH: outcome.depth,
+        S.CONTACT: int(outcome.contact),
+        S.POKE_XY: xy.astype(np.float32),
+        S.SURFACE_Z: np.float32(outcome.surface_z),
+    }
+    if save_images:
+        row[S.FULL_IMAGE] = rgb
+    return row
+
+
+EPISODES = {"grasp": grasp_episode, "push": push_episode, "poke": poke_episode}
+
+
+def episode_seed(base_seed: int, task: str, index: int) -> int:
+    """The 63-bit seed of episode ``index`` of ``task``: a function of the three alone."""
+    state = np.random.SeedSequence([base_seed, S.TASK_IDS[task], index]).generate_state(2, np.uint32)
+    return int((int(state[0]) << 31) ^ int(state[1])) & ((1 << 63) - 1)
