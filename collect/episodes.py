@@ -88,11 +88,11 @@ def grasp_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = 
     _check_on_table(cell)
     row = _common(cell, pose) | {
         S.PATCH: cell.camera.crop(rgb, xy, S.PATCH_SIZE, S.IMAGE_SIZE),
-        S.ANGLE_INDEX: angle_index,
-        S.SUCCESS: int(outcome.success),
+        S.ANGLE_INDEX: np.int64(angle_index),
+        S.SUCCESS: np.uint8(outcome.success),
         S.GRASP_XY: xy.astype(np.float32),
         S.GRASP_PIXEL: uv.astype(np.float32),
-        S.GRASP_REASON: S.GRASP_REASONS.index(outcome.reason),
+        S.GRASP_REASON: np.uint8(S.GRASP_REASONS.index(outcome.reason)),
     }
     if save_images:
         row[S.FULL_IMAGE] = rgb
@@ -138,7 +138,7 @@ def push_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = F
         S.IMAGE_END: cell.camera.crop(rgb_end, centre, S.PUSH_WINDOW, S.IMAGE_SIZE),
         S.ACTION: np.array([*start, *final, z], dtype=np.float32),
         S.WINDOW_CENTER: centre.astype(np.float32),
-        S.CONTACT: int(outcome.contact),
+        S.CONTACT: np.uint8(outcome.contact),
         S.POSE_AFTER: outcome.pose_after.astype(np.float32),
     }
     if save_images:
@@ -160,7 +160,7 @@ def poke_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = F
         S.RESPONSE: np.array(outcome.response, dtype=np.float32),
         S.FORCE: outcome.force,
         S.DEPTH: outcome.depth,
-        S.CONTACT: int(outcome.contact),
+        S.CONTACT: np.uint8(outcome.contact),
         S.POKE_XY: xy.astype(np.float32),
         S.SURFACE_Z: np.float32(outcome.surface_z),
     }

@@ -1,0 +1,54 @@
+"""Checkpoints: safetensors weights plus JSON metadata (preset, tasks, target statistics).
+
+    >>> save(path, net, norm)
+    >>> net, norm = load(path, expect_preset="small")
+
+safetensors files hold tensors and strings only, so loading one executes no code.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from learn.model import MultiTaskNet
+
+CHECKPOINT = "model.safetensors"
+
+
+def save(path: Path, net: MultiTaskNet, norm: dict, extra: dict | None = None) -> Path:
+    """Write atomically: a temporary file renamed into place."""
+    path = Path(path)
+    meta = {"preset": net.preset, "tasks": json.dumps(list(net.tasks)), "norm": json.dumps(norm),
+            "extra": json.dumps(extra or {})}
+    tmp = path.with_name(f".{path.name}.tmp")
+    save_file({k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}, str(tmp), metadata=meta)
+    os.replace(tmp, path)
+    return path
+
+
+def load(path: Path | str, expect_preset: str | None = None, device: str = "cpu") -> tuple[MultiTaskNet, dict]:
+    """Load a checkpoint file, or the one inside a run folder.
+
+    Raises:
+        FileNotFoundError: no checkpoint there.
+        ValueError: it was made with another preset than ``expect_preset``.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / CHECKPOINT
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path} (train-mtl writes RUN/{CHECKPOINT})")
+    from safetensors import safe_open
+
+    with safe_open(str(path), framework="pt") as f:
+        meta = f.metadata()
+    if expect_preset is not None and meta["preset"] != expect_preset:
+        raise ValueError(f"{path} holds a {meta['preset']!r} model, not {expect_preset!r}; pass --arch {meta['preset']}")
+    net = MultiTaskNet(meta["preset"], tuple(json.loads(meta["tasks"])))
+    net.load_state_dict(load_file(str(path), device="cpu"))
+    return net.to(device).eval(), json.loads(meta["norm"])

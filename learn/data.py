@@ -1,0 +1,84 @@
+"""Reading shard folders into arrays, with the dataset contract checked.
+
+    >>> from learn.data import load_task
+    >>> grasp = load_task(["data"], "grasp", "train")
+    >>> grasp["patch"].shape, grasp["success"].mean()
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from collect import schema as S
+
+
+class DatasetError(ValueError):
+    """A shard or folder that does not hold what the contract says; the message says what."""
+
+
+def shard_paths(folders: list[str | Path], task: str, split: str) -> list[Path]:
+    paths = []
+    for folder in folders:
+        folder = Path(folder)
+        if not folder.is_dir():
+            raise DatasetError(f"data folder {folder} does not exist")
+        paths += sorted(folder.glob(f"{task}-{split}-*.h5"))
+    return paths
+
+
+def check_shard(f: h5py.File, path: Path, task: str) -> None:
+    """Raise DatasetError naming what is wrong with an open shard ``f``."""
+    if S.ATTR_FORMAT_VERSION not in f.attrs or S.ATTR_TASK not in f.attrs:
+        raise DatasetError(f"{path} is not a pushgrasp shard (no task/format_version attributes)")
+    version = int(f.attrs[S.ATTR_FORMAT_VERSION])
+    if version != S.FORMAT_VERSION:
+        raise DatasetError(f"{path} has format_version {version}; this version of pushgrasp reads "
+                           f"{S.FORMAT_VERSION}. Re-collect it, or use the matching pushgrasp release")
+    if f.attrs[S.ATTR_TASK] != task:
+        raise DatasetError(f"{path} holds task {f.attrs[S.ATTR_TASK]!r}, expected {task!r}")
+    if not f.attrs.get(S.ATTR_COMPLETE, False):
+        raise DatasetError(f"{path} is not marked complete: it is a partial write; re-run collect")
+    n = None
+    for key, (kind, shape) in (S.REQUIRED[task] | S.COMMON).items():
+        if key not in f:
+            raise DatasetError(f"{path} lacks the field {key!r}")
+        ds = f[key]
+        if n is None:
+            n = ds.shape[0]
+        if ds.shape[0] != n:
+            raise DatasetError(f"{path}: field {key!r} has {ds.shape[0]} rows, others {n}")
+        if any(s is not None and s != d for s, d in zip(shape, ds.shape[1:], strict=False)) or \
+                len(ds.shape) - 1 != len(shape):
+            raise DatasetError(f"{path}: field {key!r} has shape {ds.shape}, expected (N, {shape})")
+        ok = ds.dtype.kind == kind if len(kind) == 1 else ds.dtype == np.dtype(kind)
+        if kind == "i" and ds.dtype.kind in "iu":
+            ok = True
+        if not ok:
+            raise DatasetError(f"{path}: field {key!r} has dtype {ds.dtype}, expected {kind}")
+
+
+def load_task(folders: list[str | Path], task: str, split: str, fields: list[str] | None = None) -> dict:
+    """Concatenate the ``task``/``split`` shards of ``folders``: field -> (N, ...) array.
+
+    Returns an empty dict when no such shard exists. Raises DatasetError on a bad shard.
+    """
+    out: dict[str, list] = {}
+    for path in shard_paths(folders, task, split):
+        try:
+            with h5py.File(path, "r") as f:
+                check_shard(f, path, task)
+                for key in fields or f.keys():
+                    if key in f:
+                        out.setdefault(key, []).append(f[key][()])
+        except OSError as err:
+            raise DatasetError(f"{path} cannot be read as HDF5 (truncated or foreign file): {err}") from None
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def shard_config(path: Path) -> dict:
+    with h5py.File(path, "r") as f:
+        return json.loads(f.attrs[S.ATTR_CONFIG])

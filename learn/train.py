@@ -1,0 +1,309 @@
+"""`train-mtl`: joint training of the multitask ConvNet on any mix of grasp, push, poke data.
+
+    $ train-mtl --data data --n-grasp 2500 --n-push 2500 --n-poke 0 --arch small --iters 2000 --out runs/mtl
+    $ train-mtl --data data --n-grasp 5000 --n-push 0 --n-poke 0 --out runs/grasp-only   # task-specific
+
+Each iteration draws a batch of 128 per active task; the loss is the sum of the paper's
+task losses (sigmoid cross-entropy on the attempted angle, Euclidean for push and poke),
+one backward pass, RMSProp (lr 0.002, momentum 0.9, decay 0.9), lr x0.1 every 5000
+iterations. Push targets are the action in the push window's frame (table axes, origin at
+the window centre), and push and poke targets are normalised by training-set statistics
+stored in the checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+FOLD_SALT = 7919  # folds draw from their own stream, independent of --seed
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    data: tuple[str, ...]
+    """Folders of shards; train-split shards are drawn from, test-split shards evaluate."""
+    out: str
+    """Run folder: config.json, metrics.csv, metrics.json, model.safetensors."""
+    n_grasp: int = 0
+    """Grasp training examples to draw (0 drops the task and its head)."""
+    n_push: int = 0
+    n_poke: int = 0
+    arch: str = "small"
+    """'paper' (the paper's layer sizes, for a GPU) or 'small' (CPU)."""
+    iters: int = 2000
+    batch: int = 128
+    """Examples per task per iteration."""
+    lr: float = 0.002
+    momentum: float = 0.9
+    decay: float = 0.9
+    """RMSProp's squared-gradient averaging constant."""
+    lr_step: int = 5000
+    """Iterations between x0.1 learning-rate drops."""
+    eval_every: int = 200
+    device: str = "auto"
+    seed: int = 0
+    """Initialisation and batch order."""
+    fold: int = 0
+    """Which subset of the available examples is drawn."""
+    threads: int = 0
+    """CPU threads for torch; 0 = torch's default."""
+
+    def __post_init__(self):
+        from learn.model import PRESETS
+
+        if self.arch not in PRESETS:
+            raise ValueError(f"--arch must be one of {sorted(PRESETS)}, got {self.arch!r}")
+        for name in ("n_grasp", "n_push", "n_poke"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
+        if self.n_grasp + self.n_push + self.n_poke == 0:
+            raise ValueError("all of --n-grasp, --n-push, --n-poke are 0: nothing to train")
+        if self.iters < 1 or self.batch < 1 or self.eval_every < 1:
+            raise ValueError("--iters, --batch and --eval-every must be >= 1")
+        if self.device not in ("auto", "cpu", "cuda"):
+            raise ValueError(f"--device must be auto, cpu or cuda, got {self.device!r}")
+        if not self.data:
+            raise ValueError("--data needs at least one folder")
+
+    @property
+    def counts(self) -> dict[str, int]:
+        return {"grasp": self.n_grasp, "push": self.n_push, "poke": self.n_poke}
+
+
+def _targets(task: str, d: dict) -> dict:
+    """Arrays a task trains on: images and raw targets."""
+    from collect import schema as S
+
+    if task == "grasp":
+        return {"images": d[S.PATCH], "angle": d[S.ANGLE_INDEX].astype(np.int64),
+                "success": d[S.SUCCESS].astype(np.float32)}
+    if task == "push":
+        c = d[S.WINDOW_CENTER]
+        offset = np.c_[c, c, np.zeros(len(c))].astype(np.float32)
+        return {"begin": d[S.IMAGE_BEGIN], "end": d[S.IMAGE_END], "target": d[S.ACTION] - offset}
+    return {"images": d[S.IMAGE], "target": d[S.RESPONSE].astype(np.float32)}
+
+
+def load_training_data(cfg: TrainConfig) -> tuple[dict, dict]:
+    """(train, test): task -> arrays, train drawn to the exact counts of ``cfg``."""
+    from collect.schema import TASK_IDS
+    from learn.data import DatasetError, load_task, shard_paths
+
+    train, test = {}, {}
+    for task, n in cfg.counts.items():
+        if n == 0:
+            continue
+        if not shard_paths(list(cfg.data), task, "train"):
+            raise DatasetError(f"no {task}-train-*.h5 shards in {', '.join(cfg.data)}; "
+                               f"collect them with 'collect --task {task} --n N --out DIR'")
+        full = _targets(task, load_task(list(cfg.data), task, "train"))
+        available = len(next(iter(full.values())))
+        if n > available:
+            raise DatasetError(f"--n-{task} {n} asks for more {task} examples than the data hold: "
+                               f"{available} in {', '.join(cfg.data)}")
+        pick = np.random.default_rng([FOLD_SALT, cfg.fold, TASK_IDS[task]]).permutation(available)[:n]
+        train[task] = {k: v[pick] for k, v in full.items()}
+        if shard_paths(list(cfg.data), task, "test"):
+            test[task] = _targets(task, load_task(list(cfg.data), task, "test"))
+        else:
+            log.warning("no %s test-split shards in %s: %s is trained but not evaluated", task, cfg.data, task)
+    return train, test
+
+
+def normalisation(train: dict) -> dict:
+    norm = {}
+    for task in ("push", "poke"):
+        if task in train:
+            t = train[task]["target"]
+            norm[task] = {"mean": t.mean(0).tolist(), "std": np.maximum(t.std(0), 1e-6).tolist()}
+    return norm
+
+
+def evaluate(net, test: dict, norm: dict, device) -> dict:
+    """Test-split metrics: grasp_error, push_mse, push_mse_m, poke_mse (active tasks)."""
+    import torch
+
+    from learn.model import to_tensor
+
+    out = {}
+    net.eval()
+    with torch.no_grad():
+        if "grasp" in test:
+            t = test["grasp"]
+            wrong = 0
+            for i in range(0, len(t["images"]), 512):
+                logits = net.grasp(to_tensor(t["images"][i:i + 512], device)).cpu().numpy()
+                picked = logits[np.arange(len(logits)), t["angle"][i:i + 512]]
+                wrong += int(((picked > 0) != (t["success"][i:i + 512] > 0.5)).sum())
+            out["grasp_error"] = wrong / len(t["images"])
+        for task in ("push", "poke"):
+            if task not in test:
+                continue
+            t = test[task]
+            mean, std = np.array(norm[task]["mean"]), np.array(norm[task]["std"])
+            preds = []
+            for i in range(0, len(t["target"]), 512):
+                if task == "push":
+                    p = net.push(to_tensor(t["begin"][i:i + 512], device), to_tensor(t["end"][i:i + 512], device))
+                else:
+                    p = net.poke(to_tensor(t["images"][i:i + 512], device))
+                preds.append(p.cpu().numpy())
+            pred = np.concatenate(preds)
+            target_n = (t["target"] - mean) / std
+            out[f"{task}_mse"] = float(((pred - target_n) ** 2).mean())
+            if task == "push":
+                out["push_mse_m"] = float(((pred * std + mean - t["target"]) ** 2).mean())
+    net.train()
+    return out
+
+
+def run(cfg: TrainConfig) -> dict:
+    """Train as ``cfg`` says; returns the final test metrics (also in RUN/metrics.json)."""
+    import torch
+
+    from learn import checkpoint
+    from learn.model import MultiTaskNet, euclidean_loss, grasp_loss, to_tensor
+
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    if cfg.device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda asked for, but torch sees no CUDA device; use --device cpu or auto")
+    device = torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
+                          ("cpu" if cfg.device == "auto" else cfg.device))
+    train, test = load_training_data(cfg)
+    norm = normalisation(train)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg) | {"resolved_device": str(device)}, indent=1))
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    net = MultiTaskNet(cfg.arch, tuple(train)).to(device)
+    opt = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.decay, momentum=cfg.momentum)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.lr_step, gamma=0.1)
+    dev = {task: {k: torch.as_tensor(v) for k, v in arrays.items()} for task, arrays in train.items()}
+    for task in norm:
+        dev[task]["target"] = (dev[task]["target"] - torch.tensor(norm[task]["mean"])) / torch.tensor(norm[task]["std"])
+    writer = None
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(out / "tensorboard"))
+    except ImportError:
+        pass
+    from tqdm import tqdm
+
+    columns = ["iteration", "lr", "loss", "loss_grasp", "loss_push", "loss_poke",
+               "grasp_error", "push_mse", "push_mse_m", "poke_mse", "seconds"]
+    csv_file = open(out / "metrics.csv", "w", newline="")
+    log_csv = csv.DictWriter(csv_file, fieldnames=columns)
+    log_csv.writeheader()
+    start = time.perf_counter()
+    bar = tqdm(range(1, cfg.iters + 1), desc="train-mtl", unit="it", disable=not sys.stderr.isatty())
+    metrics: dict = {}
+    try:
+        for it in bar:
+            batch = {t: rng.integers(0, len(next(iter(a.values()))), cfg.batch) for t, a in dev.items()}
+            parts, sizes = [], []
+            if "grasp" in dev:
+                parts.append(dev["grasp"]["images"][batch["grasp"]])
+            if "push" in dev:
+                parts += [dev["push"]["begin"][batch["push"]], dev["push"]["end"][batch["push"]]]
+            if "poke" in dev:
+                parts.append(dev["poke"]["images"][batch["poke"]])
+            sizes = [len(p) for p in parts]
+            # One pass of the shared tower over every task's images, then split per head.
+            feats = list(net.features(to_tensor(torch.cat(parts).numpy(), device)).split(sizes))
+            losses = {}
+            if "grasp" in dev:
+                b = batch["grasp"]
+                losses["grasp"] = grasp_loss(net.grasp_from(feats.pop(0)), dev["grasp"]["angle"][b].to(device),
+                                             dev["grasp"]["success"][b].to(device))
+            if "push" in dev:
+                fb, fe = feats.pop(0), feats.pop(0)
+                losses["push"] = euclidean_loss(net.push_from(fb, fe), dev["push"]["target"][batch["push"]].to(device))
+            if "poke" in dev:
+                losses["poke"] = euclidean_loss(net.poke_from(feats.pop(0)), dev["poke"]["target"][batch["poke"]].to(device))
+            loss = sum(losses.values())
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            if not torch.isfinite(loss):
+                raise RuntimeError(f"loss became {loss.item()} at iteration {it}; lower --lr")
+            row = {"iteration": it, "lr": sched.get_last_lr()[0], "loss": loss.item(),
+                   **{f"loss_{k}": v.item() for k, v in losses.items()}}
+            if it % cfg.eval_every == 0 or it == cfg.iters:
+                metrics = evaluate(net, test, norm, device)
+                row |= metrics
+                row["seconds"] = time.perf_counter() - start
+                log_csv.writerow(row)
+                csv_file.flush()
+                if writer:
+                    for k, v in row.items():
+                        if k != "iteration":
+                            writer.add_scalar(k, v, it)
+            bar.set_postfix({k: f"{v:.3f}" for k, v in row.items() if k.startswith("loss")})
+    finally:
+        csv_file.close()
+        if writer:
+            writer.close()
+    seconds = time.perf_counter() - start
+    checkpoint.save(out / checkpoint.CHECKPOINT, net, norm,
+                    extra={"counts": cfg.counts, "iters": cfg.iters, "seconds": seconds})
+    final = metrics | {"iterations": cfg.iters, "seconds": seconds,
+                       "train_counts": {t: len(next(iter(a.values()))) for t, a in train.items()},
+                       "test_counts": {t: len(next(iter(a.values()))) for t, a in test.items()}}
+    tmp = out / ".metrics.json.tmp"
+    tmp.write_text(json.dumps(final, indent=1))
+    os.replace(tmp, out / "metrics.json")
+    return final
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="train-mtl", description=__doc__.split("\n\n")[0])
+    p.add_argument("--data", nargs="+", required=True, help="shard folders")
+    p.add_argument("--out", required=True, help="run folder")
+    p.add_argument("--n-grasp", type=int, default=0)
+    p.add_argument("--n-push", type=int, default=0)
+    p.add_argument("--n-poke", type=int, default=0)
+    p.add_argument("--arch", default="small", help="paper or small")
+    p.add_argument("--iters", type=int, default=2000)
+    p.add_argument("--batch", type=int, default=128)
+    p.add_argument("--lr", type=float, default=0.002)
+    p.add_argument("--eval-every", type=int, default=200)
+    p.add_argument("--device", default="auto")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--fold", type=int, default=0)
+    p.add_argument("--threads", type=int, default=0)
+    a = p.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    from learn.data import DatasetError
+
+    try:
+        cfg = TrainConfig(data=tuple(a.data), out=a.out, n_grasp=a.n_grasp, n_push=a.n_push, n_poke=a.n_poke,
+                          arch=a.arch, iters=a.iters, batch=a.batch, lr=a.lr, eval_every=a.eval_every,
+                          device=a.device, seed=a.seed, fold=a.fold, threads=a.threads)
+        m = run(cfg)
+    except (ValueError, FileNotFoundError, DatasetError) as err:
+        print(f"train-mtl: error: {err}", file=sys.stderr)
+        return 2
+    shown = {k: round(v, 4) for k, v in m.items() if k in ("grasp_error", "push_mse", "push_mse_m", "poke_mse")}
+    print(f"train-mtl: {m['iterations']} iterations in {m['seconds']:.0f} s; test {shown or '(no test data)'} "
+          f"-> {Path(cfg.out) / 'metrics.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
