@@ -36,7 +36,7 @@ class Camera:
     height: int
 
     @classmethod
-    def from_model(cls, model: mujoco.MjModel, data: mujoco.MjData, name: str, width: int, height: int) -> "Camera":
+    def from_model(cls, model: mujoco.MjModel, data: mujoco.MjData, name: str, width: int, height: int) -> Camera:
         cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
         if cam_id < 0:
             raise ValueError(f"no camera named {name!r} in the model")

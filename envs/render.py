@@ -46,6 +46,8 @@ class OffscreenRenderer:
         self.near, self.far = model.vis.map.znear * extent, model.vis.map.zfar * extent
 
     def _draw(self, data: mujoco.MjData) -> None:
+        # Bind this context's own framebuffer: another renderer may have bound its own since.
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)
         mujoco.mjv_updateScene(self.model, data, self.option, None, self.cam, mujoco.mjtCatBit.mjCAT_ALL, self.scene)
         mujoco.mjr_render(self.rect, self.scene, self.con)
 

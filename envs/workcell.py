@@ -16,8 +16,8 @@ a push or a poke is.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import mujoco
 import numpy as np
@@ -91,8 +91,9 @@ def build_model(obj: ObjectEntry | None) -> mujoco.MjModel:
         for i, part in enumerate(obj.parts):
             spec.add_mesh(name=f"object_part{i}", file=str(part))
             body.add_geom(name=f"object_part{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"object_part{i}",
-                          group=3, rgba=[0, 0, 0, 0], density=0, condim=4,
-                          friction=[mat["friction"], 0.01, 0.0001], solref=mat["solref"],
+                          group=3, rgba=[0, 0, 0, 0], density=0, condim=6,
+                          # rolling friction: without it near-round objects never come to rest
+                          friction=[mat["friction"], 0.01, 0.002], solref=mat["solref"],
                           solimp=list(mat["solimp"]) + [0.5, 2.0])
     return spec.compile()
 

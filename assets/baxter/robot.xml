@@ -58,7 +58,7 @@
                         <geom name="finger_l" size="0.01 0.004 0.035" pos="0 0.004 0.035"/>
                         <!-- a soft skin on the probe, as on the real robot's tactile finger -->
                         <geom name="probe" type="sphere" size="0.005" pos="0 0.004 0.068" solref="0.02 1"/>
-                        <site name="pad_l" size="0.011 0.0015 0.032" pos="0 0 0.037"/>
+                        <site name="pad_l" size="0.011 0.002 0.037" pos="0 0 0.035"/>
                         <site name="probe" type="sphere" size="0.0065" pos="0 0.004 0.068"/>
                         <site name="probe_tip" type="sphere" size="0.002" pos="0 0.004 0.073" group="4"/>
                       </body>
@@ -66,7 +66,7 @@
                         <inertial pos="0 -0.004 0.035" mass="0.05" diaginertia="2e-5 2e-5 5e-6"/>
                         <joint name="finger_r" axis="0 -1 0"/>
                         <geom name="finger_r" size="0.01 0.004 0.035" pos="0 -0.004 0.035"/>
-                        <site name="pad_r" size="0.011 0.0015 0.032" pos="0 0 0.037"/>
+                        <site name="pad_r" size="0.011 0.002 0.037" pos="0 0 0.035"/>
                       </body>
                     </body>
                   </body>

@@ -1,0 +1,83 @@
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from assets import build
+from assets.index import load_objects
+from envs.workcell import Workcell
+
+SHIPPED = load_objects()
+
+
+def test_shipped_set_has_splits():
+    assert len(SHIPPED.split("train")) >= 80
+    assert len(SHIPPED.split("test")) >= 20
+
+
+@pytest.mark.parametrize("obj", SHIPPED.objects, ids=lambda o: o.object_id)
+def test_object_settles_on_table(obj):
+    cell = Workcell(obj)
+    cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.0), settle=1.5)
+    p0 = cell.object_pose()
+    cell.run(0.5)
+    p1 = cell.object_pose()
+    assert all(w.number == 0 for w in cell.data.warning)
+    assert np.linalg.norm(p1[:3] - p0[:3]) < 0.002  # at rest within 2 s
+    assert -0.005 < p1[2] < 0.05
+
+
+def _build(tmp_path, **kw):
+    cfg = build.BuildConfig(out=str(tmp_path / "out"), cache=str(tmp_path / "cache"), workers=1, **kw)
+    return cfg, build.run(cfg)
+
+
+def test_procedural_build_is_deterministic(tmp_path):
+    _, a = _build(tmp_path / "a", source="procedural", n=2, seed=3)
+    _, b = _build(tmp_path / "b", source="procedural", n=2, seed=3)
+    ia = json.loads((tmp_path / "a/out/objects.json").read_text())["objects"]
+    ib = json.loads((tmp_path / "b/out/objects.json").read_text())["objects"]
+    strip = [{k: v for k, v in o.items()} for o in ia]
+    assert strip == ib
+    assert (tmp_path / "a/out" / ia[0]["parts"][0]).read_bytes() == (tmp_path / "b/out" / ib[0]["parts"][0]).read_bytes()
+
+
+def test_second_build_decomposes_nothing(tmp_path):
+    _, first = _build(tmp_path, source="procedural", n=2, seed=1)
+    _, second = _build(tmp_path, source="procedural", n=2, seed=1)
+    assert first["decomposed"] == 2
+    assert second["decomposed"] == 0 and second["cached"] == 2
+
+
+def test_import_skips_bad_files_and_names_them(tmp_path):
+    src = tmp_path / "src"
+    src.mkdir()
+    trimesh.creation.box(extents=(50, 30, 20)).export(src / "good_mm.stl")  # in mm: rescaled
+    trimesh.creation.icosphere(1, radius=0.03).export(src / "ball.obj")
+    bad = trimesh.creation.box(extents=(1, 1, 1))
+    (src / "nan.obj").write_text("".join(f"v {'nan' if i == 0 else x} {y} {z}\n" for i, (x, y, z)
+                                         in enumerate(bad.vertices)) + "".join(f"f {a+1} {b+1} {c+1}\n" for a, b, c in bad.faces))
+    (src / "empty.stl").write_bytes(b"")
+    (src / "notes.txt").write_text("not a mesh")
+    cfg, summary = _build(tmp_path, source=str(src))
+    assert summary["imported"] == 2
+    reasons = {s["skipped"].split("/")[-1]: s["reason"] for s in summary["skipped"]}
+    assert set(reasons) == {"nan.obj", "empty.stl", "notes.txt"}
+    assert "NaN" in reasons["nan.obj"]
+    objs = load_objects(cfg.out)
+    extents = sorted(o.extent for o in objs.objects)
+    assert extents[-1] == pytest.approx(0.12)  # the 50-unit box is out of range: it comes in at the largest size
+    assert all(0.03 - 1e-6 <= e for e in extents)
+
+
+def test_import_cli_exit_code_when_nothing_imported(tmp_path):
+    (tmp_path / "src").mkdir()
+    (tmp_path / "src" / "a.txt").write_text("x")
+    assert build.main(["--source", str(tmp_path / "src"), "--out", str(tmp_path / "o"), "--cache",
+                       str(tmp_path / "c"), "--workers", "1"]) == 1
+
+
+def test_missing_index_is_a_clear_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="build-assets"):
+        load_objects(tmp_path)

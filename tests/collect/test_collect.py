@@ -1,0 +1,120 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from collect import schema as S
+from collect.cli import CollectConfig, main, run
+from learn.data import DatasetError, load_task
+
+
+def _collect(tmp_path, task, n=4, **kw):
+    cfg = CollectConfig(task=task, n=n, out=str(tmp_path), workers=kw.pop("workers", 1), shard_size=kw.pop("shard_size", 2), **kw)
+    return run(cfg)
+
+
+@pytest.mark.parametrize("task", S.TASKS)
+def test_small_run_fields(tmp_path, task):
+    summary = _collect(tmp_path, task)
+    assert summary["written"] + sum(summary["discarded"].values()) == 4
+    d = load_task([tmp_path], task, "train")
+    n = len(d[S.OBJECT_ID])
+    assert n == summary["written"] > 0
+    for key, (kind, shape) in (S.REQUIRED[task] | S.COMMON).items():
+        assert d[key].shape[0] == n
+        assert all(s is None or s == got for s, got in zip(shape, d[key].shape[1:], strict=False))
+    with h5py.File(next(tmp_path.glob(f"{task}-train-*.h5"))) as f:
+        assert f.attrs["task"] == task and f.attrs["format_version"] == 1
+    if task == "grasp":
+        assert d[S.PATCH].dtype == np.uint8 and d[S.SUCCESS].dtype == np.uint8
+        assert set(np.unique(d[S.SUCCESS])) <= {0, 1}
+        assert d[S.ANGLE_INDEX].min() >= 0 and d[S.ANGLE_INDEX].max() <= 17
+    if task == "push":
+        assert d[S.ACTION].dtype == np.float32
+        assert np.abs(d[S.ACTION][:, :4]).max() <= 0.23
+        assert ((d[S.ACTION][:, 4] >= 0.005) & (d[S.ACTION][:, 4] <= 0.03)).all()
+    if task == "poke":
+        assert d[S.FORCE].shape[1] == 50
+        assert (d[S.FORCE] >= 0).all()
+    assert json.loads((tmp_path / f"summary-{task}-train.json").read_text())["written"] == n
+
+
+def test_same_data_whatever_the_workers(tmp_path):
+    _collect(tmp_path / "one", "grasp", n=6, workers=1)
+    _collect(tmp_path / "two", "grasp", n=6, workers=2)
+    a, b = load_task([tmp_path / "one"], "grasp", "train"), load_task([tmp_path / "two"], "grasp", "train")
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_killed_run_resumes_to_the_same_data(tmp_path):
+    args = ["--task", "grasp", "--n", "10", "--shard-size", "2", "--workers", "1"]
+    _collect(tmp_path / "whole", "grasp", n=10)
+    env = os.environ | {"PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "collect.cli", *args, "--out", str(tmp_path / "cut")], env=env)
+    deadline = time.time() + 120
+    while not list((tmp_path / "cut").glob("grasp-train-*.h5")) and time.time() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    finished = list((tmp_path / "cut").glob("grasp-train-*.h5"))
+    assert 1 <= len(finished) < 5
+    for p in finished:  # whatever is under a final name is complete
+        with h5py.File(p) as f:
+            assert f.attrs["complete"]
+    assert main([*args, "--out", str(tmp_path / "cut")]) == 0
+    a, b = load_task([tmp_path / "whole"], "grasp", "train"), load_task([tmp_path / "cut"], "grasp", "train")
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_other_config_is_refused(tmp_path):
+    _collect(tmp_path, "grasp", n=2)
+    with pytest.raises(ValueError, match="another config"):
+        _collect(tmp_path, "grasp", n=2, seed=5)
+    summary = _collect(tmp_path, "grasp", n=2, seed=5, overwrite=True)
+    assert summary["written"] + sum(summary["discarded"].values()) == 2
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--task", "grasp", "--n", "0"], "--n must be at least 1"),
+    (["--task", "lift", "--n", "3"], "unknown task"),
+    (["--task", "grasp", "--n", "3", "--out", "/proc/forbidden"], "cannot write"),
+])
+def test_bad_input_exits_nonzero(argv, message, capsys):
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_object_folder_without_index(tmp_path, capsys):
+    assert main(["--task", "grasp", "--n", "2", "--objects", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert "objects.json" in capsys.readouterr().err
+
+
+def test_grasp_labels_match_known_outcomes(box):
+    """A grasp at a pose known to succeed is labelled 1; in empty space, 0."""
+    from envs.primitives import grasp
+    from envs.workcell import Workcell
+
+    cell = Workcell(box)
+    cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.0))
+    assert int(grasp(cell, 0.0, 0.0, 0.0).success) == 1
+    cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.0))
+    assert int(grasp(cell, 0.12, 0.12, 0.0).success) == 0
+
+
+def test_loader_names_foreign_and_truncated_files(tmp_path):
+    with h5py.File(tmp_path / "grasp-train-00000.h5", "w") as f:
+        f.attrs["task"] = "grasp"
+        f.attrs["format_version"] = 2
+    with pytest.raises(DatasetError, match="format_version 2"):
+        load_task([tmp_path], "grasp", "train")
+    (tmp_path / "grasp-train-00000.h5").write_bytes(b"\x89HDF\r\n")
+    with pytest.raises(DatasetError, match="cannot be read"):
+        load_task([tmp_path], "grasp", "train")

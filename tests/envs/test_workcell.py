@@ -1,0 +1,118 @@
+import mujoco
+import numpy as np
+import pytest
+
+from envs.primitives import GRASP_TIP_Z, grasp, push
+from envs.workcell import TCP_TO_TIP, IKError, Workcell
+
+CORNERS = [(-0.2, -0.2), (-0.2, 0.2), (0.2, -0.2), (0.2, 0.2), (0.0, 0.0)]
+
+
+@pytest.fixture(scope="module")
+def empty():
+    return Workcell(None)
+
+
+def test_model_steps_two_seconds_without_warning(box):
+    cell = Workcell(box)
+    cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.3))
+    cell.run(2.0)
+    assert all(w.number == 0 for w in cell.data.warning)
+    assert cell.data.time == pytest.approx(2.0 + 0.2, abs=0.01)
+
+
+@pytest.mark.parametrize("xy", CORNERS)
+@pytest.mark.parametrize("deg", [0, 90, 170])
+def test_ik_reaches_workspace(empty, xy, deg):
+    target = np.array([*xy, GRASP_TIP_Z + TCP_TO_TIP])
+    q = empty.solve_ik(target, np.deg2rad(deg))
+    empty.set_arm(q)
+    pos, rot = empty.tcp_pose()
+    assert np.linalg.norm(pos - target) < 0.005
+    assert rot[:, 2] @ np.array([0, 0, -1.0]) > 0.999  # pointing down
+
+
+def test_ik_unreachable_is_an_error(empty):
+    with pytest.raises(IKError, match="cannot reach"):
+        empty.solve_ik(np.array([1.5, 0.0, 0.1]), 0.0)
+
+
+def test_servo_tracks_ik_target(empty):
+    target = np.array([0.1, -0.1, 0.05])
+    q = empty.solve_ik(target, 0.3)
+    empty.reset(np.random.default_rng(0))
+    empty.set_arm(q)
+    empty.run(0.5)
+    assert np.linalg.norm(empty.tcp_pose()[0] - target) < 0.005
+
+
+@pytest.mark.parametrize("deg", [0, 90])
+def test_grasp_lifts_box(box, deg):
+    cell = Workcell(box)
+    cell.reset(np.random.default_rng(0), pose=(0.05, 0.05, 0.0))
+    out = grasp(cell, 0.05, 0.05, np.deg2rad(deg))
+    assert out.success, out
+    assert out.reason == "held"
+    # The pads stop at the box's side across the closing direction (0.04 or 0.06 m).
+    assert out.opening == pytest.approx(0.04 if deg == 0 else 0.06, abs=0.004)
+
+
+def test_grasp_on_empty_space_fails(box):
+    cell = Workcell(box)
+    cell.reset(np.random.default_rng(0), pose=(0.15, -0.15, 0.0))
+    out = grasp(cell, -0.05, 0.05, 0.3)
+    assert not out.success
+    assert out.reason == "closed on nothing"
+
+
+def test_touch_reads_squeeze_force(box):
+    cell = Workcell(box)
+    cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.0))
+    open_touch = cell.touch()
+    assert open_touch["pad_l"] == 0 and open_touch["pad_r"] == 0
+    from envs import primitives as P
+
+    P._descend_to(cell, 0.0, 0.0, P.GRASP_TIP_Z + TCP_TO_TIP, 0.0, 0.35)
+    cell.gripper(0.0, 0.4)
+    squeeze = -cell.data.actuator_force[cell.finger_act]  # N, the servo's push on each finger
+    touch = cell.touch()
+    for side, f in zip(("pad_l", "pad_r"), squeeze, strict=True):
+        assert f > 5
+        assert touch[side] == pytest.approx(f, rel=0.5)
+
+
+def test_push_moves_box_along_push(box):
+    cell = Workcell(box)
+    cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.0))
+    out = push(cell, -0.08, 0.0, 0.06, 0.0, 0.015)
+    d = out.pose_after[:2] - out.pose_before[:2]
+    assert out.contact
+    assert d[0] > 0.03 and abs(d[1]) < 0.5 * d[0]
+
+
+def test_camera_round_trip(empty):
+    pts = np.array([[0.0, 0.0], [0.12, -0.2], [-0.25, 0.18]])
+    uv = empty.camera.table_to_pixel(pts)
+    back = empty.camera.pixel_to_table(uv)
+    assert np.abs(back - pts).max() < 0.002
+    assert np.abs(empty.camera.table_to_pixel(back) - uv).max() < 1.0
+
+
+def test_camera_sees_object_where_it_is(box):
+    cell = Workcell(box)
+    cell.reset(np.random.default_rng(0), pose=(0.1, -0.08, 0.0))
+    mask = cell.render_height() > 0.003
+    rows, cols = np.nonzero(mask)
+    centre = cell.camera.pixel_to_table(np.array([[cols.mean() + 0.5, rows.mean() + 0.5]]))[0]
+    assert np.linalg.norm(centre - [0.1, -0.08]) < 0.005
+
+
+def test_divergence_is_reported(box):
+    from envs.workcell import PhysicsError
+
+    cell = Workcell(box)
+    cell.reset(np.random.default_rng(0))
+    cell.data.qvel[-6:] = 1e30  # the object flung at a speed MuJoCo cannot integrate
+    with pytest.raises(PhysicsError):
+        cell.run(0.1)
+    assert mujoco.mjtWarning  # names come from MuJoCo's enum

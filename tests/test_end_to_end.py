@@ -1,0 +1,96 @@
+"""Each CLI end to end on a tiny budget, outputs reloaded and checked."""
+
+import json
+
+import numpy as np
+import pytest
+
+from collect.cli import main as collect
+from evaluate.cli import EvalConfig
+from evaluate.cli import main as evaluate
+from evaluate.cli import run as evaluate_run
+from learn.train import TrainConfig
+from learn.train import main as train
+from learn.train import run as train_run
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    d = tmp_path_factory.mktemp("data")
+    for task, n in (("grasp", 8), ("push", 6), ("poke", 6)):
+        for split in ("train", "test"):
+            assert collect(["--task", task, "--n", str(n), "--out", str(d), "--split", split,
+                            "--workers", "1", "--shard-size", "4"]) == 0
+    return d
+
+
+@pytest.fixture(scope="module")
+def run_dir(data, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    assert train(["--data", str(data), "--n-grasp", "6", "--n-push", "4", "--n-poke", "4", "--iters", "3",
+                  "--batch", "8", "--eval-every", "2", "--out", str(out)]) == 0
+    return out
+
+
+def test_train_writes_run_folder(run_dir):
+    m = json.loads((run_dir / "metrics.json").read_text())
+    assert {"grasp_error", "push_mse", "push_mse_m", "poke_mse"} <= m.keys()
+    assert 0 <= m["grasp_error"] <= 1
+    assert m["train_counts"] == {"grasp": 6, "push": 4, "poke": 4}
+    assert (run_dir / "model.safetensors").is_file()
+    assert json.loads((run_dir / "config.json").read_text())["n_grasp"] == 6
+    lines = (run_dir / "metrics.csv").read_text().splitlines()
+    assert lines[0].startswith("iteration") and len(lines) == 3  # header, iteration 2, iteration 3
+
+
+def test_train_count_above_available_is_an_error(data, tmp_path, capsys):
+    assert train(["--data", str(data), "--n-grasp", "999", "--out", str(tmp_path)]) == 2
+    assert "data hold" in capsys.readouterr().err
+
+
+def test_train_folder_without_shards(tmp_path, capsys):
+    assert train(["--data", str(tmp_path), "--n-push", "5", "--out", str(tmp_path / "r")]) == 2
+    assert "no push-train" in capsys.readouterr().err
+
+
+def test_task_specific_training(data, tmp_path):
+    m = train_run(TrainConfig(data=(str(data),), out=str(tmp_path), n_grasp=6, iters=2, batch=4, eval_every=1))
+    assert "grasp_error" in m and "push_mse" not in m
+
+
+def test_evaluate_writes_results(run_dir, tmp_path):
+    assert evaluate(["--checkpoint", str(run_dir), "--episodes", "2", "--out", str(tmp_path)]) == 0
+    r = json.loads((tmp_path / "results.json").read_text())
+    assert set(r["grasp"]) == {"model", "random", "heuristic"}
+    assert r["grasp"]["model"]["trials"] == 2
+    lo, hi = r["grasp"]["random"]["ci95"]
+    assert lo <= r["grasp"]["random"]["success_rate"] <= hi
+    assert set(r["push"]) >= {"model", "no push", "true action"}
+    assert (tmp_path / "results.png").stat().st_size > 0 and (tmp_path / "episodes.csv").is_file()
+
+
+def test_evaluation_is_deterministic(run_dir, tmp_path):
+    cfg = dict(checkpoint=str(run_dir), task="grasp", episodes=3)
+    a = evaluate_run(EvalConfig(**cfg, out=str(tmp_path / "a")))
+    b = evaluate_run(EvalConfig(**cfg, out=str(tmp_path / "b")))
+    assert a == b
+
+
+def test_missing_head_is_named(data, tmp_path, capsys):
+    train_run(TrainConfig(data=(str(data),), out=str(tmp_path / "g"), n_grasp=4, iters=1, batch=4))
+    assert evaluate(["--checkpoint", str(tmp_path / "g"), "--task", "push", "--episodes", "1"]) == 2
+    assert "no push head" in capsys.readouterr().err
+
+
+def test_random_baseline_matches_collection_rate(run_dir, tmp_path):
+    """Random grasps in evaluation succeed as often as random grasps in collection."""
+    n = 40
+    assert collect(["--task", "grasp", "--n", str(n), "--split", "test", "--out", str(tmp_path / "d"),
+                    "--workers", "2"]) == 0
+    col = json.loads((tmp_path / "d" / "summary-grasp-test.json").read_text())
+    ev = evaluate_run(EvalConfig(checkpoint=str(run_dir), task="grasp", episodes=n, baselines=("random",),
+                                 out=str(tmp_path / "e"), rollout_images=0))["grasp"]["random"]
+    p1, p2 = col["success_rate"], ev["success_rate"]
+    pooled = (p1 * col["written"] + p2 * n) / (col["written"] + n)
+    se = np.sqrt(pooled * (1 - pooled) * (1 / col["written"] + 1 / n))
+    assert abs(p1 - p2) <= 3 * se + 1e-9, (p1, p2)
