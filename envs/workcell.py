@@ -16,6 +16,7 @@ a push or a poke is.
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable
 from pathlib import Path
 
@@ -63,7 +64,7 @@ def _log_gl_renderer() -> None:
         from OpenGL import GL
 
         log.info("GL_RENDERER: %s (MUJOCO_GL=%s)", GL.glGetString(GL.GL_RENDERER).decode(),
-                 __import__("os").environ.get("MUJOCO_GL"))
+                 os.environ.get("MUJOCO_GL"))
     except Exception as err:  # logging only; rendering itself reports real failures
         log.info("GL_RENDERER unknown (%s)", err)
 
