@@ -71,7 +71,8 @@ def _guarded(fn, *args):
 def _scene(cell: Workcell, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     _guarded(cell.reset, rng)
     _check_on_table(cell)
-    return cell.render_rgb(), object_mask(cell.render_height())
+    rgb, height = cell.render_rgb_height()
+    return rgb, object_mask(height)
 
 
 def _common(cell: Workcell, pose: np.ndarray) -> dict:

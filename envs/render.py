@@ -2,6 +2,7 @@
 
     >>> r = OffscreenRenderer(model, 256, 256, "overhead")
     >>> rgb = r.rgb(data); depth = r.depth(data)
+    >>> rgb, depth = r.rgb_depth(data)              # one draw for both
 
 mujoco.Renderer makes a GL context per instance (~150 ms on Mesa llvmpipe); a worker that
 meets dozens of objects would spend more time there than simulating. A context per
@@ -63,6 +64,17 @@ class OffscreenRenderer:
         self._draw(data)
         buf = np.empty((self.height, self.width), dtype=np.float32)
         mujoco.mjr_readPixels(None, buf, self.rect, self.con)
+        return self._metric(buf)
+
+    def rgb_depth(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """Both of the above from a single draw."""
+        self._draw(data)
+        out = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        buf = np.empty((self.height, self.width), dtype=np.float32)
+        mujoco.mjr_readPixels(out, buf, self.rect, self.con)
+        return np.flipud(out).copy(), self._metric(buf)
+
+    def _metric(self, buf: np.ndarray) -> np.ndarray:
         # The depth buffer holds non-linear [0, 1] values; this inverts OpenGL's projection.
         z = self.near / (1.0 - buf * (1.0 - self.near / self.far))
         return np.flipud(z).copy()

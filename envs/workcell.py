@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -75,6 +76,19 @@ def top_down_rotation(yaw: float) -> np.ndarray:
     return np.column_stack([[-s, c, 0.0], [c, s, 0.0], [0.0, 0.0, -1.0]])
 
 
+def path_points(waypoints: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Points (len(s), D) at arc-length fractions ``s`` in [0, 1] along the polyline ``waypoints`` (K, D)."""
+    seg = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
+    total = seg.sum()
+    if len(seg) == 0 or total == 0:
+        return np.repeat(waypoints[-1:], len(s), axis=0)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    dist = np.asarray(s) * total
+    i = np.clip(np.searchsorted(cum, dist, side="right") - 1, 0, len(seg) - 1)
+    frac = np.where(seg[i] > 0, (dist - cum[i]) / np.where(seg[i] > 0, seg[i], 1.0), 1.0)
+    return waypoints[i] + frac[:, None] * (waypoints[i + 1] - waypoints[i])
+
+
 def build_model(obj: ObjectEntry | None) -> mujoco.MjModel:
     """Compile the workcell, with ``obj`` as a free body named 'object' (or no object)."""
     spec = mujoco.MjSpec.from_file(str(ASSETS / "scene.xml"))
@@ -128,6 +142,7 @@ class Workcell:
         self.table_geom = m.geom("table").id
         self.image_size = image_size
         self._renderer: OffscreenRenderer | None = None
+        self._frame: tuple | None = None  # geom poses drawn, rgb, height
         mujoco.mj_forward(m, self.data)
         self.camera = Camera.from_model(m, self.data, "overhead", image_size, image_size)
         self.n_steps = 0  # physics steps taken, for the physics-floor benchmark
@@ -192,19 +207,17 @@ class Workcell:
     def step(self, n: int) -> None:
         """Advance ``n`` physics steps; raise PhysicsError if MuJoCo warned (e.g. diverged)."""
         m, d = self.model, self.data
-        before = [w.number for w in d.warning]
+        before = d.warning.number.copy()  # one array read; iterating d.warning costs ~90 us
         t_expected = d.time + n * m.opt.timestep
-        import time as _time
-
-        t0 = _time.perf_counter()
+        t0 = time.perf_counter()
         mujoco.mj_step(m, d, n)
-        self.step_seconds += _time.perf_counter() - t0
+        self.step_seconds += time.perf_counter() - t0
         self.n_steps += n
         # MuJoCo resets a diverged state itself (so NaNs never show); a warning counter
         # that grew, or a clock that went back, is how the divergence is seen.
-        for i, w in enumerate(d.warning):
-            if w.number > before[i]:
-                raise PhysicsError(f"MuJoCo warning {mujoco.mjtWarning(i).name} at t={d.time:.3f} s")
+        grew = np.flatnonzero(d.warning.number > before)
+        if len(grew):
+            raise PhysicsError(f"MuJoCo warning {mujoco.mjtWarning(int(grew[0])).name} at t={d.time:.3f} s")
         if d.time < t_expected - 0.5 * m.opt.timestep:
             raise PhysicsError(f"simulation was reset at t={d.time:.3f} s (diverged)")
 
@@ -226,21 +239,11 @@ class Workcell:
         target). Returns whether it was stopped early.
         """
         waypoints = np.atleast_2d(waypoints)
-        seg = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
-        cum = np.concatenate([[0.0], np.cumsum(seg)])
-        total = cum[-1]
         ticks = max(1, int(round(duration / (tick_steps * self.model.opt.timestep))))
-        for k in range(1, ticks + 1):
-            s = k / ticks
-            if not linear:
-                s = 10 * s**3 - 15 * s**4 + 6 * s**5  # min-jerk
-            if total > 0:
-                dist = s * total
-                i = min(int(np.searchsorted(cum, dist, side="right")) - 1, len(seg) - 1)
-                frac = (dist - cum[i]) / seg[i] if seg[i] > 0 else 1.0
-                q = waypoints[i] + frac * (waypoints[i + 1] - waypoints[i])
-            else:
-                q = waypoints[-1]
+        s = np.arange(1, ticks + 1) / ticks
+        if not linear:
+            s = 10 * s**3 - 15 * s**4 + 6 * s**5  # min-jerk
+        for q in path_points(waypoints, s):
             self.data.ctrl[self.arm_act] = q
             self.step(tick_steps)
             if on_tick is not None and on_tick():
@@ -259,20 +262,32 @@ class Workcell:
 
         Damped least squares on the site Jacobian, joint limits clamped, null space pulled
         towards ``NOMINAL_Q``. A parallel gripper is symmetric, so ``yaw`` and ``yaw + pi``
-        are both tried when the first fails (unless ``flip`` is False, for a site on one finger).
+        are both tried (unless ``flip`` is False, for a site on one finger): first the one
+        nearer the ``seed``'s hand orientation, so a path seeded from its last point never
+        turns the wrist half a turn.
 
         Raises:
             IKError: neither orientation is reachable within ``tol``.
         """
         pos = np.asarray(pos, dtype=float)
+        yaws = [yaw, yaw + np.pi] if flip else [yaw]
+        if flip and seed is not None and self._closing_axis(seed, site) @ [np.cos(yaw), np.sin(yaw)] < 0:
+            yaws.reverse()
         best = None
-        for y in (yaw, yaw + np.pi) if flip else (yaw,):
+        for y in yaws:
             q, err = self._dls(pos, top_down_rotation(y), seed, site, tol, max_iters)
             if err < tol:
                 return q
             best = err if best is None else min(best, err)
         raise IKError(f"IK cannot reach {site} at ({pos[0]:.3f}, {pos[1]:.3f}, {pos[2]:.3f}) m, "
                       f"yaw {np.rad2deg(yaw):.0f} deg: residual {best * 1000:.1f} mm")
+
+    def _closing_axis(self, q: np.ndarray, site: str) -> np.ndarray:
+        """Planar direction (2,) along which the fingers close with the arm at ``q``."""
+        m, d = self.model, self._ik
+        d.qpos[self.arm_qpos] = q
+        mujoco.mj_kinematics(m, d)
+        return d.site_xmat[m.site(site).id].reshape(3, 3)[:2, 1]  # top_down_rotation's 2nd column
 
     def _dls(self, pos, rot, seed, site, tol, max_iters) -> tuple[np.ndarray, float]:
         m, d = self.model, self._ik
@@ -281,6 +296,8 @@ class Workcell:
         d.qpos[self.finger_qpos] = self.data.qpos[self.finger_qpos]  # sites on the fingers move with them
         lo, hi = self.arm_range[:, 0], self.arm_range[:, 1]
         jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        damping = 1e-4 * np.eye(6)
+        eye7 = np.eye(7)
         err = np.inf
         for _ in range(max_iters):
             d.qpos[self.arm_qpos] = q
@@ -288,17 +305,18 @@ class Workcell:
             mujoco.mj_comPos(m, d)
             e_pos = pos - d.site_xpos[sid]
             cur = d.site_xmat[sid].reshape(3, 3)
-            e_rot = 0.5 * np.cross(cur, rot, axis=0).sum(axis=1)
-            err = max(float(np.linalg.norm(e_pos)), 0.05 * float(np.linalg.norm(e_rot)))
+            # Orientation error: half the sum of the columns' cross products (cur_i x rot_i).
+            e_rot = 0.5 * (cur[[1, 2, 0]] * rot[[2, 0, 1]] - cur[[2, 0, 1]] * rot[[1, 2, 0]]).sum(axis=1)
+            # The angle between the orientations (the cross products vanish at a half turn too).
+            angle = np.arccos(np.clip((float((cur * rot).sum()) - 1) / 2, -1.0, 1.0))
+            err = max(float(np.sqrt(e_pos @ e_pos)), 0.05 * angle)
             if err < tol * 0.5:
                 break
             mujoco.mj_jacSite(m, d, jacp, jacr, sid)
             J = np.vstack([jacp[:, self.arm_dof], jacr[:, self.arm_dof]])
-            e = np.concatenate([e_pos, e_rot])
-            JJt = J @ J.T + 1e-4 * np.eye(6)
-            dq = J.T @ np.linalg.solve(JJt, e)
-            null = np.eye(7) - J.T @ np.linalg.solve(JJt, J)
-            dq += null @ (0.1 * (NOMINAL_Q - q))
+            # One solve gives both the damped pseudo-inverse step and the null-space projector.
+            sol = np.linalg.solve(J @ J.T + damping, np.column_stack([np.concatenate([e_pos, e_rot]), J]))
+            dq = J.T @ sol[:, 0] + (eye7 - J.T @ sol[:, 1:]) @ (0.1 * (NOMINAL_Q - q))
             q = np.clip(q + np.clip(dq, -0.3, 0.3), lo, hi)
         return q, err
 
@@ -308,7 +326,7 @@ class Workcell:
         n = max(1, int(np.ceil(np.linalg.norm(np.asarray(end) - start) / spacing)))
         qs, q = [], seed
         for s in np.linspace(0, 1, n + 1):
-            q = self.solve_ik(np.asarray(start) + s * (np.asarray(end) - start), yaw, seed=q, flip=False)
+            q = self.solve_ik(np.asarray(start) + s * (np.asarray(end) - start), yaw, seed=q)
             qs.append(q)
         return np.array(qs)
 
@@ -322,12 +340,24 @@ class Workcell:
 
     def render_rgb(self) -> np.ndarray:
         """(H, W, 3) uint8 overhead RGB."""
-        return self.renderer.rgb(self.data)
+        return self.render_rgb_height()[0]
 
     def render_height(self) -> np.ndarray:
         """(H, W) float32 height above the table (m) seen by the overhead camera (from depth)."""
+        return self.render_rgb_height()[1]
+
+    def render_rgb_height(self) -> tuple[np.ndarray, np.ndarray]:
+        """Both of the above from one draw. The frame is kept while the geoms' poses stay
+        as they were drawn, so asking again for an unchanged scene costs nothing."""
+        d = self.data
+        if self._frame is not None and np.array_equal(self._frame[0], d.geom_xpos) \
+                and np.array_equal(self._frame[1], d.geom_xmat):
+            return self._frame[2].copy(), self._frame[3].copy()
+        rgb, depth = self.renderer.rgb_depth(d)
         # The camera looks straight down, so z-depth maps to height directly.
-        return (self.camera.t[2] - self.renderer.depth(self.data)).astype(np.float32)
+        height = (self.camera.t[2] - depth).astype(np.float32)
+        self._frame = (d.geom_xpos.copy(), d.geom_xmat.copy(), rgb, height)
+        return rgb.copy(), height.copy()
 
     def close(self) -> None:
         if self._renderer is not None:

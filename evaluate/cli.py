@@ -137,8 +137,8 @@ def eval_grasp(cfg, net, device, out: Path, bar) -> tuple[dict, list[dict]]:
         for policy in policies:
             cell, rng = eps.get(i)
             cell.reset(rng)
-            rgb = cell.render_rgb()
-            mask = object_mask(cell.render_height())
+            rgb, height = cell.render_rgb_height()
+            mask = object_mask(height)
             prng = np.random.default_rng([eps.seed_of(i), policies.index(policy)])
             try:
                 xy, a, p = _grasp_choice(policy, net, cell, rgb, mask, prng, device)
@@ -191,8 +191,8 @@ def eval_push(cfg, net, norm, device, out: Path, bar) -> tuple[dict, list[dict]]
     for i in range(cfg.episodes):
         cell, rng = eps.get(i)
         cell.reset(rng)
-        rgb0 = cell.render_rgb()
-        mask = object_mask(cell.render_height())
+        rgb0, height = cell.render_rgb_height()
+        mask = object_mask(height)
         centre = mask_points(cell, mask).mean(axis=0)
         try:
             true = sample_push(cell, mask, rng)
