@@ -23,10 +23,12 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-CANDIDATES = 16  # grasp points scored by the model per episode
+CANDIDATES = 64  # grasp points scored by the model per episode (x 18 angles each)
 EVAL_SALT = 104729  # evaluation episodes draw from their own seed stream
 TASK_CHOICES = ("grasp", "push", "poke", "all")
 BASELINES = ("random", "heuristic")
+GOAL_SALT = 17  # push goals draw their pushes from their own stream
+GOAL_TRIES = 10  # pushes tried per episode to find one that moves the object (the goal)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,12 +46,16 @@ class EvalConfig:
     baselines: tuple[str, ...] = BASELINES
     rollout_images: int = 4
     """Episodes per task drawn as before/after images."""
+    candidates: int = CANDIDATES
+    """Grasp points on the object's image region that the model scores (each at 18 angles)."""
 
     def __post_init__(self):
         if self.task not in TASK_CHOICES:
             raise ValueError(f"--task must be one of {', '.join(TASK_CHOICES)}, got {self.task!r}")
         if self.episodes < 1:
             raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
+        if self.candidates < 1:
+            raise ValueError(f"--candidates must be >= 1, got {self.candidates}")
         bad = [b for b in self.baselines if b not in BASELINES]
         if bad:
             raise ValueError(f"unknown baseline(s) {bad}; choose from {', '.join(BASELINES)}")
@@ -100,7 +106,7 @@ class Episodes:
 
 
 # ------------------------------------------------------------------ grasp
-def _grasp_choice(policy, net, cell, rgb, mask, prng, device):
+def _grasp_choice(policy, net, cell, rgb, mask, prng, device, candidates=CANDIDATES):
     from collect import schema as S
     from collect.episodes import mask_points, sample_on_mask
     from learn.model import to_tensor
@@ -117,7 +123,7 @@ def _grasp_choice(policy, net, cell, rgb, mask, prng, device):
         return centre, int(round(angle / S.ANGLE_STEP_DEG)) % S.N_ANGLES, None
     import torch
 
-    cands = np.array([sample_on_mask(cell, mask, prng)[0] for _ in range(CANDIDATES)])
+    cands = np.array([sample_on_mask(cell, mask, prng)[0] for _ in range(candidates)])
     patches = np.stack([cell.camera.crop(rgb, xy, S.PATCH_SIZE, S.IMAGE_SIZE) for xy in cands])
     with torch.no_grad():
         scores = net.grasp(to_tensor(patches, device)).cpu().numpy()
@@ -141,7 +147,7 @@ def eval_grasp(cfg, net, device, out: Path, bar) -> tuple[dict, list[dict]]:
             mask = object_mask(height)
             prng = np.random.default_rng([eps.seed_of(i), policies.index(policy)])
             try:
-                xy, a, p = _grasp_choice(policy, net, cell, rgb, mask, prng, device)
+                xy, a, p = _grasp_choice(policy, net, cell, rgb, mask, prng, device, cfg.candidates)
                 outcome = grasp(cell, float(xy[0]), float(xy[1]), math.radians(S.ANGLE_STEP_DEG * a))
                 success, reason = outcome.success, outcome.reason
             except Discard as err:
@@ -189,16 +195,23 @@ def eval_push(cfg, net, norm, device, out: Path, bar) -> tuple[dict, list[dict]]
     rows, images = [], []
     mean, std = np.array(norm["push"]["mean"]), np.array(norm["push"]["std"])
     for i in range(cfg.episodes):
-        cell, rng = eps.get(i)
-        cell.reset(rng)
-        rgb0, height = cell.render_rgb_height()
-        mask = object_mask(height)
-        centre = mask_points(cell, mask).mean(axis=0)
-        try:
-            true = sample_push(cell, mask, rng)
-            push(cell, *true[0], *true[1], true[2])
-        except (Discard, IKError, PhysicsError) as err:
-            log.info("push episode %d has no goal (%s); skipped", i, err)
+        goal_rng = np.random.default_rng([eps.seed_of(i), GOAL_SALT])
+        true = None
+        for _ in range(GOAL_TRIES):  # the goal comes from a push that moved the object
+            cell, rng = eps.get(i)
+            cell.reset(rng)
+            rgb0, height = cell.render_rgb_height()
+            mask = object_mask(height)
+            try:
+                centre = mask_points(cell, mask).mean(axis=0)
+                candidate = sample_push(cell, mask, goal_rng)
+                if push(cell, *candidate[0], *candidate[1], candidate[2]).contact:
+                    true = candidate
+                    break
+            except (Discard, IKError, PhysicsError) as err:
+                log.info("push episode %d: goal push failed (%s)", i, err)
+        if true is None:
+            log.info("push episode %d has no contact goal in %d tries; skipped", i, GOAL_TRIES)
             bar.update(1)
             continue
         goal_pose = cell.object_pose()
@@ -412,12 +425,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None)
     p.add_argument("--baselines", default="random,heuristic")
+    p.add_argument("--candidates", type=int, default=CANDIDATES, help="grasp points the model scores")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         cfg = EvalConfig(checkpoint=a.checkpoint, task=a.task, episodes=a.episodes, objects=a.objects,
                          split=a.split, seed=a.seed, out=a.out,
-                         baselines=tuple(b for b in a.baselines.split(",") if b))
+                         baselines=tuple(b for b in a.baselines.split(",") if b), candidates=a.candidates)
         results = run(cfg)
     except (ValueError, FileNotFoundError) as err:
         print(f"evaluate-in-sim: error: {err}", file=sys.stderr)

@@ -59,6 +59,8 @@ class TrainConfig:
     """Which subset of the available examples is drawn."""
     threads: int = 0
     """CPU threads for torch; 0 = torch's default."""
+    augment: bool = False
+    """Train on the eight exact symmetries of the top-down view (learn/augment.py); not in the paper."""
 
     def __post_init__(self):
         from learn.model import PRESETS
@@ -122,17 +124,56 @@ def load_training_data(cfg: TrainConfig) -> tuple[dict, dict]:
     return train, test
 
 
-def normalisation(train: dict) -> dict:
+HEAD_INPUTS = {"grasp": ("images",), "push": ("begin", "end"), "poke": ("images",)}
+
+
+def _batch(arrays: dict, idx: np.ndarray, task: str, g: np.ndarray | None) -> dict:
+    """Rows ``idx`` of a task's tensors, under the symmetry transforms ``g`` when given."""
+    from learn import augment
+
+    b = {k: v[idx] for k, v in arrays.items()}
+    if g is None:
+        return b
+    if task == "grasp":
+        b["images"], b["angle"] = augment.grasp(b["images"], b["angle"], g)
+    elif task == "push":
+        b["begin"], b["end"], b["target"] = augment.push(b["begin"], b["end"], b["target"], g)
+    else:
+        b["images"] = augment.images(b["images"], g)
+    return b
+
+
+def normalisation(train: dict, augment: bool = False) -> dict:
+    """Mean and std of the push and poke targets (over all eight symmetries when ``augment``)."""
+    import torch
+
+    from learn import augment as A
+
     norm = {}
     for task in ("push", "poke"):
         if task in train:
             t = train[task]["target"]
+            if augment and task == "push":
+                tt = torch.as_tensor(t)
+                t = np.concatenate([A.action(tt, np.tile(g, (len(t), 1))).numpy() for g in A.ALL])
             norm[task] = {"mean": t.mean(0).tolist(), "std": np.maximum(t.std(0), 1e-6).tolist()}
     return norm
 
 
+def roc_auc(score: np.ndarray, label: np.ndarray) -> float:
+    """Area under the ROC curve: the chance that a random success outscores a random failure."""
+    pos, neg = int(label.sum()), int((~label).sum())
+    if pos == 0 or neg == 0:
+        return float("nan")
+    order = np.argsort(score, kind="stable")
+    _, first, counts = np.unique(score[order], return_index=True, return_counts=True)
+    ranks = np.empty(len(score))
+    ranks[order] = np.repeat(first + (counts + 1) / 2, counts)  # tied scores share their mean rank
+    return float((ranks[label].sum() - pos * (pos + 1) / 2) / (pos * neg))
+
+
 def evaluate(net, test: dict, norm: dict, device) -> dict:
-    """Test-split metrics: grasp_error, push_mse, push_mse_m, poke_mse (active tasks)."""
+    """Test-split metrics: grasp_error (and grasp_auc), push_mse, push_mse_m, poke_mse (active tasks)."""
     import torch
 
     from learn.model import to_tensor
@@ -142,12 +183,14 @@ def evaluate(net, test: dict, norm: dict, device) -> dict:
     with torch.no_grad():
         if "grasp" in test:
             t = test["grasp"]
-            wrong = 0
+            picked = []
             for i in range(0, len(t["images"]), 512):
                 logits = net.grasp(to_tensor(t["images"][i:i + 512], device)).cpu().numpy()
-                picked = logits[np.arange(len(logits)), t["angle"][i:i + 512]]
-                wrong += int(((picked > 0) != (t["success"][i:i + 512] > 0.5)).sum())
-            out["grasp_error"] = wrong / len(t["images"])
+                picked.append(logits[np.arange(len(logits)), t["angle"][i:i + 512]])
+            picked = np.concatenate(picked)
+            label = t["success"] > 0.5
+            out["grasp_error"] = float(((picked > 0) != label).mean())
+            out["grasp_auc"] = roc_auc(picked, label)
         for task in ("push", "poke"):
             if task not in test:
                 continue
@@ -173,7 +216,7 @@ def run(cfg: TrainConfig) -> dict:
     """Train as ``cfg`` says; returns the final test metrics (also in RUN/metrics.json)."""
     import torch
 
-    from learn import checkpoint
+    from learn import augment, checkpoint
     from learn.model import MultiTaskNet, euclidean_loss, grasp_loss, to_tensor
 
     if cfg.threads:
@@ -183,7 +226,7 @@ def run(cfg: TrainConfig) -> dict:
     device = torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
                           ("cpu" if cfg.device == "auto" else cfg.device))
     train, test = load_training_data(cfg)
-    norm = normalisation(train)
+    norm = normalisation(train, cfg.augment)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg) | {"resolved_device": str(device)}, indent=1))
@@ -193,8 +236,7 @@ def run(cfg: TrainConfig) -> dict:
     opt = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.decay, momentum=cfg.momentum)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.lr_step, gamma=0.1)
     dev = {task: {k: torch.as_tensor(v) for k, v in arrays.items()} for task, arrays in train.items()}
-    for task in norm:
-        dev[task]["target"] = (dev[task]["target"] - torch.tensor(norm[task]["mean"])) / torch.tensor(norm[task]["std"])
+    stats = {task: (torch.tensor(n["mean"]), torch.tensor(n["std"])) for task, n in norm.items()}
     writer = None
     try:
         from torch.utils.tensorboard import SummaryWriter
@@ -205,7 +247,7 @@ def run(cfg: TrainConfig) -> dict:
     from tqdm import tqdm
 
     columns = ["iteration", "lr", "loss", "loss_grasp", "loss_push", "loss_poke",
-               "grasp_error", "push_mse", "push_mse_m", "poke_mse", "seconds"]
+               "grasp_error", "grasp_auc", "push_mse", "push_mse_m", "poke_mse", "seconds"]
     csv_file = open(out / "metrics.csv", "w", newline="")
     log_csv = csv.DictWriter(csv_file, fieldnames=columns)
     log_csv.writeheader()
@@ -214,27 +256,22 @@ def run(cfg: TrainConfig) -> dict:
     metrics: dict = {}
     try:
         for it in bar:
-            batch = {t: rng.integers(0, len(next(iter(a.values()))), cfg.batch) for t, a in dev.items()}
-            parts, sizes = [], []
-            if "grasp" in dev:
-                parts.append(dev["grasp"]["images"][batch["grasp"]])
-            if "push" in dev:
-                parts += [dev["push"]["begin"][batch["push"]], dev["push"]["end"][batch["push"]]]
-            if "poke" in dev:
-                parts.append(dev["poke"]["images"][batch["poke"]])
-            sizes = [len(p) for p in parts]
+            b = {t: _batch(dev[t], rng.integers(0, len(next(iter(dev[t].values()))), cfg.batch), t,
+                           augment.sample(cfg.batch, rng) if cfg.augment else None) for t in dev}
+            for t, (mean, std) in stats.items():
+                b[t]["target"] = (b[t]["target"] - mean) / std
+            parts = [b[t][k] for t, keys in HEAD_INPUTS.items() if t in b for k in keys]
             # One pass of the shared tower over every task's images, then split per head.
-            feats = list(net.features(to_tensor(torch.cat(parts).numpy(), device)).split(sizes))
+            feats = list(net.features(to_tensor(torch.cat(parts).numpy(), device)).split([len(p) for p in parts]))
             losses = {}
-            if "grasp" in dev:
-                b = batch["grasp"]
-                losses["grasp"] = grasp_loss(net.grasp_from(feats.pop(0)), dev["grasp"]["angle"][b].to(device),
-                                             dev["grasp"]["success"][b].to(device))
-            if "push" in dev:
+            if "grasp" in b:
+                losses["grasp"] = grasp_loss(net.grasp_from(feats.pop(0)), b["grasp"]["angle"].to(device),
+                                             b["grasp"]["success"].to(device))
+            if "push" in b:
                 fb, fe = feats.pop(0), feats.pop(0)
-                losses["push"] = euclidean_loss(net.push_from(fb, fe), dev["push"]["target"][batch["push"]].to(device))
-            if "poke" in dev:
-                losses["poke"] = euclidean_loss(net.poke_from(feats.pop(0)), dev["poke"]["target"][batch["poke"]].to(device))
+                losses["push"] = euclidean_loss(net.push_from(fb, fe), b["push"]["target"].to(device))
+            if "poke" in b:
+                losses["poke"] = euclidean_loss(net.poke_from(feats.pop(0)), b["poke"]["target"].to(device))
             loss = sum(losses.values())
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -287,6 +324,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--fold", type=int, default=0)
     p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--lr-step", type=int, default=5000, help="iterations between x0.1 lr drops")
+    p.add_argument("--augment", action="store_true",
+                   help="train on the view's 8 exact symmetries (quarter turns, mirrors); not in the paper")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     from learn.data import DatasetError
@@ -294,7 +334,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = TrainConfig(data=tuple(a.data), out=a.out, n_grasp=a.n_grasp, n_push=a.n_push, n_poke=a.n_poke,
                           arch=a.arch, iters=a.iters, batch=a.batch, lr=a.lr, eval_every=a.eval_every,
-                          device=a.device, seed=a.seed, fold=a.fold, threads=a.threads)
+                          device=a.device, seed=a.seed, fold=a.fold, threads=a.threads, lr_step=a.lr_step,
+                          augment=a.augment)
         m = run(cfg)
     except (ValueError, FileNotFoundError, DatasetError) as err:
         print(f"train-mtl: error: {err}", file=sys.stderr)

@@ -8,13 +8,15 @@ bash scripts/setup.sh
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 OUT=${OUT:-demo}
 B=.venv/bin
-$B/collect --task grasp --n 2000 --out "$OUT/data"
-$B/collect --task grasp --n 400 --out "$OUT/data" --split test
-$B/collect --task push --n 600 --out "$OUT/data"
-$B/collect --task push --n 150 --out "$OUT/data" --split test
-$B/collect --task poke --n 400 --out "$OUT/data"
-$B/collect --task poke --n 100 --out "$OUT/data" --split test
-$B/train-mtl --data "$OUT/data" --n-grasp 1900 --n-push 500 --n-poke 380 --arch small --iters 600 \
-  --eval-every 100 --out "$OUT/run"
-$B/evaluate-in-sim --checkpoint "$OUT/run" --task all --episodes 60 --out "$OUT/eval"
+$B/collect --task grasp --n 8000 --out "$OUT/data"
+$B/collect --task grasp --n 1000 --out "$OUT/data" --split test
+$B/collect --task push --n 1500 --out "$OUT/data"
+$B/collect --task push --n 300 --out "$OUT/data" --split test
+$B/collect --task poke --n 800 --out "$OUT/data"
+$B/collect --task poke --n 200 --out "$OUT/data" --split test
+# lr 0.0002, not the paper's 0.002: at 0.002 the small model's training loss does not fall
+# from scratch here (docs/results.md).
+$B/train-mtl --data "$OUT/data" --n-grasp 7500 --n-push 1400 --n-poke 750 --arch small --iters 1200 \
+  --lr 0.0002 --eval-every 200 --out "$OUT/run"
+$B/evaluate-in-sim --checkpoint "$OUT/run" --task all --episodes 100 --out "$OUT/eval"
 echo "results: $OUT/eval/results.json, plot: $OUT/eval/results.png, rollouts: $OUT/eval/rollouts_*.png"

@@ -94,3 +94,10 @@ def test_random_baseline_matches_collection_rate(run_dir, tmp_path):
     pooled = (p1 * col["written"] + p2 * n) / (col["written"] + n)
     se = np.sqrt(pooled * (1 - pooled) * (1 / col["written"] + 1 / n))
     assert abs(p1 - p2) <= 3 * se + 1e-9, (p1, p2)
+
+
+def test_augmented_training_runs_every_head(data, tmp_path):
+    m = train_run(TrainConfig(data=(str(data),), out=str(tmp_path), n_grasp=6, n_push=4, n_poke=4, iters=2,
+                              batch=4, eval_every=1, augment=True))
+    assert {"grasp_error", "grasp_auc", "push_mse", "poke_mse"} <= m.keys()
+    assert json.loads((tmp_path / "config.json").read_text())["augment"] is True

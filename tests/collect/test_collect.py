@@ -27,8 +27,10 @@ def test_small_run_fields(tmp_path, task):
     n = len(d[S.OBJECT_ID])
     assert n == summary["written"] > 0
     for key, (kind, shape) in (S.REQUIRED[task] | S.COMMON).items():
-        assert d[key].shape[0] == n
+        assert d[key].shape[0] == n and d[key].ndim == 1 + len(shape)
         assert all(s is None or s == got for s, got in zip(shape, d[key].shape[1:], strict=False))
+        dtype = d[key].dtype
+        assert dtype.kind in "iu" if kind == "i" else (dtype.kind == kind if len(kind) == 1 else dtype == kind), key
     with h5py.File(next(tmp_path.glob(f"{task}-train-*.h5"))) as f:
         assert f.attrs["task"] == task and f.attrs["format_version"] == 1
     if task == "grasp":

@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 import torch
 
@@ -88,3 +89,13 @@ def test_task_specific_model_has_no_other_heads():
     assert not hasattr(net, "push_head") and not hasattr(net, "poke_head")
     with pytest.raises(ValueError, match="no push head"):
         net.push(_imgs(), _imgs())
+
+
+def test_roc_auc_ranks_and_ties():
+    from learn.train import roc_auc
+
+    label = np.array([False, False, True, True])
+    assert roc_auc(np.array([0.1, 0.4, 0.35, 0.8]), label) == 0.75
+    assert roc_auc(np.array([0.1, 0.2, 0.3, 0.4]), label) == 1.0
+    assert roc_auc(np.ones(4), label) == 0.5
+    assert np.isnan(roc_auc(np.ones(2), np.array([True, True])))
