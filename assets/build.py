@@ -229,7 +229,7 @@ def _jobs(cfg: BuildConfig) -> list[dict]:
     root = Path(cfg.source)
     files = sorted(p for p in root.rglob("*") if p.is_file())
     jobs = []
-    for i, path in enumerate(files):
+    for path in files:
         rel = path.relative_to(root).as_posix()
         # A stable id and split from the file's relative path: adding files keeps old splits.
         digest = hashlib.sha256(f"{cfg.seed}:{rel}".encode()).hexdigest()

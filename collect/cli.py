@@ -275,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
     eps = f"{s['episodes_per_second']:.1f} episodes/s" if s["episodes_per_second"] else "nothing left to run"
     print(f"collect {s['task']}/{s['split']}: {s['written']} of {s['episodes']} episodes written{rate}; "
           f"discarded {sum(s['discarded'].values())} {s['discarded'] or ''}; {s['wall_seconds']:.1f} s, {eps}"
-          f" -> {Path(cfg.out) / ('summary-%s-%s.json' % (cfg.task, cfg.split))}")
+          f" -> {Path(cfg.out) / f'summary-{cfg.task}-{cfg.split}.json'}")
     return 0
 
 
