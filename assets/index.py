@@ -56,7 +56,8 @@ def load_objects(root: str | Path | None = None) -> ObjectSet:
         FileNotFoundError: the folder has no ``objects.json``; the message says how to make one.
         ValueError: the index is of another version or lists no objects.
     """
-    root = Path(root) if root is not None else SHIPPED
+    # Absolute: MuJoCo resolves a relative mesh file against the scene file's folder, not the cwd.
+    root = Path(root).resolve() if root is not None else SHIPPED
     path = root / INDEX_NAME
     if not path.is_file():
         raise FileNotFoundError(

@@ -81,3 +81,12 @@ def test_import_cli_exit_code_when_nothing_imported(tmp_path):
 def test_missing_index_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="build-assets"):
         load_objects(tmp_path)
+
+
+def test_object_set_given_by_a_relative_path(tmp_path, monkeypatch):
+    _build(tmp_path, source="procedural", n=1, seed=2)
+    monkeypatch.chdir(tmp_path)
+    objects = load_objects("out")  # relative to the working directory
+    assert objects.objects[0].visual.is_absolute()
+    cell = Workcell(objects.objects[0])  # MuJoCo finds the meshes
+    assert cell.object_body >= 0
