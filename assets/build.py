@@ -261,7 +261,7 @@ def run(cfg: BuildConfig) -> dict:
 
     with multiprocessing.get_context("fork").Pool(min(workers, max(len(jobs), 1))) as pool:
         bar = tqdm(pool.imap(_build_one, jobs), total=len(jobs), unit="obj", desc="build-assets",
-                   disable=not sys.stderr.isatty())
+                   mininterval=0.1 if sys.stderr.isatty() else 30)
         for result in bar:
             (skipped if "skipped" in result else results).append(result)
     for s in skipped:

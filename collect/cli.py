@@ -203,7 +203,7 @@ def run(cfg: CollectConfig) -> dict:
     from tqdm import tqdm
 
     bar = tqdm(total=cfg.n, initial=sum(s["episodes"] for s in done), unit="ep", desc=f"collect {cfg.task}",
-               disable=not sys.stderr.isatty(), smoothing=0.1)
+               mininterval=0.1 if sys.stderr.isatty() else 30, smoothing=0.1)
 
     def record(r: dict) -> None:
         results.append(r)

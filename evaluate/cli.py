@@ -378,7 +378,7 @@ def run(cfg: EvalConfig) -> dict:
 
     results, rows = {}, []
     for t in tasks:
-        with tqdm(total=cfg.episodes, desc=f"evaluate {t}", unit="ep", disable=not sys.stderr.isatty()) as bar:
+        with tqdm(total=cfg.episodes, desc=f"evaluate {t}", unit="ep", mininterval=0.1 if sys.stderr.isatty() else 30) as bar:
             if t == "grasp":
                 results[t], r = eval_grasp(cfg, net, device, out, bar)
             elif t == "push":

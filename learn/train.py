@@ -252,7 +252,7 @@ def run(cfg: TrainConfig) -> dict:
     log_csv = csv.DictWriter(csv_file, fieldnames=columns)
     log_csv.writeheader()
     start = time.perf_counter()
-    bar = tqdm(range(1, cfg.iters + 1), desc="train-mtl", unit="it", disable=not sys.stderr.isatty())
+    bar = tqdm(range(1, cfg.iters + 1), desc="train-mtl", unit="it", mininterval=0.1 if sys.stderr.isatty() else 30)
     metrics: dict = {}
     try:
         for it in bar:
