@@ -3,9 +3,9 @@
     $ .venv/bin/python benchmarks/train.py                      # both presets, CPU
     $ .venv/bin/python benchmarks/train.py --arch paper --device cuda --iters 50
 
-For each preset: images/s and iterations/s of the joint step train-mtl takes (a batch of
-128 per task: 128 grasp patches, 2 x 128 push images, 128 poke images through the shared
-tower, one backward, one RMSProp step), the FLOPs of that step counted by torch's
+For each preset: images/s and iterations/s of the joint step train-mtl takes (its own
+``joint_losses`` on a batch of 128 per task: 128 grasp patches, 2 x 128 push images, 128 poke
+images through the shared tower, one backward, one RMSProp step), the FLOPs of that step counted by torch's
 FlopCounterMode, and the achieved FLOP/s as a fraction of the float32 matmul peak
 measured here in the same run (the median of square matmuls of the largest size tried).
 """
@@ -19,7 +19,8 @@ import time
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from learn.model import MultiTaskNet, euclidean_loss, grasp_loss
+from learn.model import MultiTaskNet
+from learn.train import joint_losses
 
 
 def _sync(device: torch.device) -> None:
@@ -47,26 +48,23 @@ def matmul_peak(device: torch.device, repeats: int) -> tuple[float, int]:
     return best, best_n
 
 
-def make_step(arch: str, device: torch.device, batch: int, channels_last: bool):
-    """A closure running one joint training iteration on random data; and its image count."""
+def make_step(arch: str, device: torch.device, batch: int):
+    """A closure running one joint training iteration as train-mtl does, on random data; and its
+    image count. The images start as uint8 on the CPU, as train-mtl's do."""
     net = MultiTaskNet(arch).to(device)
-    if channels_last:
-        net = net.to(memory_format=torch.channels_last)
     opt = torch.optim.RMSprop(net.parameters(), lr=0.002, alpha=0.9, momentum=0.9)
     g = torch.Generator(device="cpu").manual_seed(0)
-    images = torch.rand(4 * batch, 3, 64, 64, generator=g).to(device)
-    if channels_last:
-        images = images.contiguous(memory_format=torch.channels_last)
-    angle = torch.randint(0, 18, (batch,), generator=g).to(device)
-    success = torch.randint(0, 2, (batch,), generator=g).float().to(device)
-    push_t = torch.randn(batch, 5, generator=g).to(device)
-    poke_t = torch.randn(batch, 2, generator=g).to(device)
+
+    def images() -> torch.Tensor:
+        return torch.randint(0, 256, (batch, 64, 64, 3), generator=g, dtype=torch.uint8)
+
+    b = {"grasp": {"images": images(), "angle": torch.randint(0, 18, (batch,), generator=g),
+                   "success": torch.randint(0, 2, (batch,), generator=g).float()},
+         "push": {"begin": images(), "end": images(), "target": torch.randn(batch, 5, generator=g)},
+         "poke": {"images": images(), "target": torch.randn(batch, 2, generator=g)}}
 
     def step() -> None:
-        feats = net.features(images).split(batch)
-        loss = (grasp_loss(net.grasp_from(feats[0]), angle, success)
-                + euclidean_loss(net.push_from(feats[1], feats[2]), push_t)
-                + euclidean_loss(net.poke_from(feats[3]), poke_t))
+        loss = sum(joint_losses(net, b, device).values())
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -74,8 +72,8 @@ def make_step(arch: str, device: torch.device, batch: int, channels_last: bool):
     return step, 4 * batch
 
 
-def bench(arch: str, device: torch.device, iters: int, batch: int, peak: float, channels_last: bool) -> dict:
-    step, n_images = make_step(arch, device, batch, channels_last)
+def bench(arch: str, device: torch.device, iters: int, batch: int, peak: float) -> dict:
+    step, n_images = make_step(arch, device, batch)
     with FlopCounterMode(display=False) as counter:
         step()
     flops = counter.get_total_flops()
@@ -100,7 +98,6 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--iters", type=int, default=0, help="timed iterations (default: 20 small, 3 paper on CPU)")
     p.add_argument("--batch", type=int, default=128)
     p.add_argument("--threads", type=int, default=0)
-    p.add_argument("--channels-last", action="store_true", help="NHWC tensors (often faster with oneDNN)")
     a = p.parse_args(argv)
     if a.threads:
         torch.set_num_threads(a.threads)
@@ -114,7 +111,7 @@ def main(argv: list[str] | None = None) -> None:
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for arch in a.arch:
         iters = a.iters or (20 if arch == "small" or device.type == "cuda" else 3)
-        r = bench(arch, device, iters, a.batch, peak, a.channels_last)
+        r = bench(arch, device, iters, a.batch, peak)
         print(f"| {arch} | {r['iter_s']:.3f} | {r['it_per_s']:.2f} | {r['images_per_s']:.0f} | "
               f"{r['gflop_per_image']:.3f} | {r['tflop_per_s']:.3f} | {r['peak_fraction']:.2f} |")
 

@@ -143,8 +143,30 @@ def _batch(arrays: dict, idx: np.ndarray, task: str, g: np.ndarray | None) -> di
     return b
 
 
-def normalisation(train: dict, augment: bool = False) -> dict:
-    """Mean and std of the push and poke targets (over all eight symmetries when ``augment``)."""
+def joint_losses(net, b: dict, device) -> dict:
+    """The paper's loss of each active task on batch ``b`` (task -> tensors: uint8 images
+    (B, 64, 64, 3), grasp angle and success, normalised push and poke targets), from one pass
+    of the shared tower over every task's images."""
+    import torch
+
+    from learn.model import euclidean_loss, grasp_loss, to_tensor
+
+    parts = [b[t][k] for t, keys in HEAD_INPUTS.items() if t in b for k in keys]
+    feats = list(net.features(to_tensor(torch.cat(parts), device)).split([len(p) for p in parts]))
+    losses = {}
+    if "grasp" in b:
+        losses["grasp"] = grasp_loss(net.grasp_from(feats.pop(0)), b["grasp"]["angle"].to(device),
+                                     b["grasp"]["success"].to(device))
+    if "push" in b:
+        fb, fe = feats.pop(0), feats.pop(0)
+        losses["push"] = euclidean_loss(net.push_from(fb, fe), b["push"]["target"].to(device))
+    if "poke" in b:
+        losses["poke"] = euclidean_loss(net.poke_from(feats.pop(0)), b["poke"]["target"].to(device))
+    return losses
+
+
+def normalisation(train: dict, symmetric: bool = False) -> dict:
+    """Mean and std of the push and poke targets (over all eight symmetries when ``symmetric``)."""
     import torch
 
     from learn import augment as A
@@ -153,7 +175,7 @@ def normalisation(train: dict, augment: bool = False) -> dict:
     for task in ("push", "poke"):
         if task in train:
             t = train[task]["target"]
-            if augment and task == "push":
+            if symmetric and task == "push":
                 tt = torch.as_tensor(t)
                 t = np.concatenate([A.action(tt, np.tile(g, (len(t), 1))).numpy() for g in A.ALL])
             norm[task] = {"mean": t.mean(0).tolist(), "std": np.maximum(t.std(0), 1e-6).tolist()}
@@ -217,7 +239,7 @@ def run(cfg: TrainConfig) -> dict:
     import torch
 
     from learn import augment, checkpoint
-    from learn.model import MultiTaskNet, euclidean_loss, grasp_loss, to_tensor
+    from learn.model import MultiTaskNet
 
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
@@ -260,18 +282,7 @@ def run(cfg: TrainConfig) -> dict:
                            augment.sample(cfg.batch, rng) if cfg.augment else None) for t in dev}
             for t, (mean, std) in stats.items():
                 b[t]["target"] = (b[t]["target"] - mean) / std
-            parts = [b[t][k] for t, keys in HEAD_INPUTS.items() if t in b for k in keys]
-            # One pass of the shared tower over every task's images, then split per head.
-            feats = list(net.features(to_tensor(torch.cat(parts).numpy(), device)).split([len(p) for p in parts]))
-            losses = {}
-            if "grasp" in b:
-                losses["grasp"] = grasp_loss(net.grasp_from(feats.pop(0)), b["grasp"]["angle"].to(device),
-                                             b["grasp"]["success"].to(device))
-            if "push" in b:
-                fb, fe = feats.pop(0), feats.pop(0)
-                losses["push"] = euclidean_loss(net.push_from(fb, fe), b["push"]["target"].to(device))
-            if "poke" in b:
-                losses["poke"] = euclidean_loss(net.poke_from(feats.pop(0)), b["poke"]["target"].to(device))
+            losses = joint_losses(net, b, device)
             loss = sum(losses.values())
             opt.zero_grad(set_to_none=True)
             loss.backward()
