@@ -210,7 +210,7 @@ def run(cfg: CollectConfig) -> dict:
         bar.update(r["episodes"])
         rows = sum(x["rows"] for x in results)
         if cfg.task == "grasp" and rows:
-            bar.set_postfix(success=f"{sum(x['successes'] for x in results) / rows:.1%}")
+            bar.set_postfix(success=f"{sum(x['successes'] for x in results) / rows:.1%}", refresh=False)
         log.debug("shard %s: %d rows in %.1f s", r["shard"], r["rows"], r["seconds"])
 
     jobs = [(cfg, i, str(out)) for i in todo]

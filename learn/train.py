@@ -302,7 +302,7 @@ def run(cfg: TrainConfig) -> dict:
                     for k, v in row.items():
                         if k != "iteration":
                             writer.add_scalar(k, v, it)
-            bar.set_postfix({k: f"{v:.3f}" for k, v in row.items() if k.startswith("loss")})
+            bar.set_postfix({k: f"{v:.3f}" for k, v in row.items() if k.startswith("loss")}, refresh=False)
     finally:
         csv_file.close()
         if writer:
