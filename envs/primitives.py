@@ -23,7 +23,8 @@ import numpy as np
 from envs.workcell import FINGER_CLOSED, FINGER_OPEN, HOME_Q, TCP_TO_TIP, Workcell
 
 APPROACH_Z = 0.17  # m, tcp height before descending; fingertips then clear a 0.12 m object
-GRASP_TIP_Z = 0.003  # m, height of the fingers' lowest point when they close
+GRASP_TIP_Z = 0.0005  # m, height of the probe (the fingers' lowest point) when they close;
+# the finger boxes then end 3.5 mm above the table and reach the sides of a flat object
 LIFT_Z = 0.15  # m, tcp height after lifting
 LIFT_SUCCESS = 0.05  # m, the object's rise that counts as lifted
 CLOSED_FULLY = 0.004  # m, a pad gap below this means the fingers met: nothing held
