@@ -48,6 +48,10 @@ class CollectConfig:
     """Also store the full overhead frames (256x256) of every episode."""
     overwrite: bool = False
     """Replace what DIR holds for this task and split if it was made with another config."""
+    model: str | None = None
+    """Grasp only: a train-mtl run (or checkpoint) whose grasp head picks each grasp, the best of
+    its candidate points x 18 angles, instead of a random one. A second stage of data, in
+    which the model's confident mistakes become training examples."""
 
     def __post_init__(self):
         from collect.schema import TASKS
@@ -62,6 +66,8 @@ class CollectConfig:
             raise ValueError(f"--workers must be >= 0 (0 = one per core), got {self.workers}")
         if self.shard_size < 1:
             raise ValueError(f"--shard-size must be at least 1, got {self.shard_size}")
+        if self.model is not None and self.task != "grasp":
+            raise ValueError(f"--model chooses grasps; it does not apply to --task {self.task}")
 
     def data_fields(self) -> dict:
         """The fields that decide the data; workers and overwrite do not."""
@@ -69,6 +75,12 @@ class CollectConfig:
         for k in ("workers", "overwrite"):
             d.pop(k)
         d["objects"] = str(Path(self.objects).resolve()) if self.objects else "shipped"
+        if self.model is not None:  # the weights decide the data, wherever the file lies
+            import hashlib
+
+            from learn.checkpoint import checkpoint_path
+
+            d["model"] = hashlib.sha256(checkpoint_path(self.model).read_bytes()).hexdigest()[:24]
         return d
 
 
@@ -80,12 +92,22 @@ def shard_name(task: str, split: str, i: int) -> str:
 _WORKER: dict = {}
 
 
-def _init_worker(objects_root: str | None, split: str) -> None:
+def _init_worker(objects_root: str | None, split: str, model: str | None = None) -> None:
     import envs  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
     from assets.index import load_objects
 
     _WORKER["objects"] = load_objects(objects_root).split(split)
     _WORKER["cells"] = {}
+    _WORKER["episode_args"] = {}
+    if model is not None:
+        import torch
+
+        from learn.checkpoint import load
+        from learn.policy import GraspChooser
+
+        torch.set_num_threads(1)  # one process per core already
+        net, _ = load(model)
+        _WORKER["episode_args"] = {"choose": GraspChooser(net)}
 
 
 def _cell(obj):
@@ -120,7 +142,7 @@ def _run_shard(args: tuple[CollectConfig, int, str]) -> dict:
         cell = _cell(obj)
         s0, n0 = cell.step_seconds, cell.n_steps
         try:
-            row = EPISODES[cfg.task](cell, rng, cfg.save_images)
+            row = EPISODES[cfg.task](cell, rng, cfg.save_images, **_WORKER["episode_args"])
         except Discard as err:
             discarded[str(err)] += 1
             continue
@@ -191,6 +213,11 @@ def run(cfg: CollectConfig) -> dict:
     objects = load_objects(cfg.objects).split(cfg.split)  # fails early on a bad folder
     if not objects:
         raise ValueError(f"the object set has no {cfg.split!r} objects")
+    if cfg.model is not None:  # a wrong checkpoint fails here, not in every worker
+        from learn.checkpoint import load
+        from learn.policy import GraspChooser
+
+        GraspChooser(load(cfg.model)[0])
     out = _prepare_out(cfg)
     n_shards = -(-cfg.n // cfg.shard_size)
     done, todo = [], []
@@ -215,12 +242,12 @@ def run(cfg: CollectConfig) -> dict:
 
     jobs = [(cfg, i, str(out)) for i in todo]
     if workers == 1:
-        _init_worker(cfg.objects, cfg.split)
+        _init_worker(cfg.objects, cfg.split, cfg.model)
         for job in jobs:
             record(_run_shard(job))
     elif jobs:
         ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg.objects, cfg.split)) as pool:
+        with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg.objects, cfg.split, cfg.model)) as pool:
             for r in pool.imap_unordered(_run_shard, jobs):
                 record(r)
     bar.close()
@@ -261,12 +288,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--shard-size", type=int, default=200)
     p.add_argument("--save-images", action="store_true", help="also store full 256x256 frames")
     p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--model", default=None, metavar="RUN",
+                   help="grasp only: let this trained model choose each grasp (a second stage of data)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         cfg = CollectConfig(task=args.task, n=args.n, out=args.out, objects=args.objects, split=args.split,
                             workers=args.workers, seed=args.seed, shard_size=args.shard_size,
-                            save_images=args.save_images, overwrite=args.overwrite)
+                            save_images=args.save_images, overwrite=args.overwrite, model=args.model)
         s = run(cfg)
     except (ValueError, FileNotFoundError) as err:
         print(f"collect: error: {err}", file=sys.stderr)

@@ -79,12 +79,20 @@ def _common(cell: Workcell, pose: np.ndarray) -> dict:
     return {S.OBJECT_ID: cell.obj.object_id, S.OBJECT_POSE: pose.astype(np.float32)}
 
 
-def grasp_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = False) -> dict:
-    """Drop the object, sample a point on its image region and one of 18 angles, grasp."""
+def grasp_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = False, choose=None) -> dict:
+    """Drop the object, sample a point on its image region and one of 18 angles, grasp.
+
+    ``choose(cell, rgb, mask, rng) -> (xy, angle_index, probability)``, when given, picks the
+    grasp instead (``learn.policy.GraspChooser``: a trained model's best of its candidates).
+    """
     rgb, mask = _scene(cell, rng)
     pose = cell.object_pose()
-    xy, uv = sample_on_mask(cell, mask, rng)
-    angle_index = int(rng.integers(S.N_ANGLES))
+    if choose is None:
+        xy, uv = sample_on_mask(cell, mask, rng)
+        angle_index = int(rng.integers(S.N_ANGLES))
+    else:
+        xy, angle_index, _ = choose(cell, rgb, mask, rng)
+        uv = cell.camera.table_to_pixel(np.asarray(xy)[None])[0]
     outcome = _guarded(grasp, cell, float(xy[0]), float(xy[1]), np.deg2rad(S.ANGLE_STEP_DEG * angle_index))
     _check_on_table(cell)
     row = _common(cell, pose) | {

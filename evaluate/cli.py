@@ -21,9 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
+from learn.policy import CANDIDATES
+
 log = logging.getLogger(__name__)
 
-CANDIDATES = 64  # grasp points scored by the model per episode (x 18 angles each)
 EVAL_SALT = 104729  # evaluation episodes draw from their own seed stream
 TASK_CHOICES = ("grasp", "push", "poke", "all")
 BASELINES = ("random", "heuristic")
@@ -48,6 +49,8 @@ class EvalConfig:
     """Episodes per task drawn as before/after images."""
     candidates: int = CANDIDATES
     """Grasp points on the object's image region that the model scores (each at 18 angles)."""
+    symmetries: bool = False
+    """Score each grasp by the mean over the 8 quarter turns and mirrors of its patch."""
 
     def __post_init__(self):
         if self.task not in TASK_CHOICES:
@@ -106,10 +109,9 @@ class Episodes:
 
 
 # ------------------------------------------------------------------ grasp
-def _grasp_choice(policy, net, cell, rgb, mask, prng, device, candidates=CANDIDATES):
+def _grasp_choice(policy, chooser, cell, rgb, mask, prng):
     from collect import schema as S
     from collect.episodes import mask_points, sample_on_mask
-    from learn.model import to_tensor
 
     if policy == "random":
         xy, _ = sample_on_mask(cell, mask, prng)
@@ -121,14 +123,7 @@ def _grasp_choice(policy, net, cell, rgb, mask, prng, device, candidates=CANDIDA
         minor = evecs[:, 0]  # close the fingers across the silhouette's short axis
         angle = math.degrees(math.atan2(minor[1], minor[0])) % 180.0
         return centre, int(round(angle / S.ANGLE_STEP_DEG)) % S.N_ANGLES, None
-    import torch
-
-    cands = np.array([sample_on_mask(cell, mask, prng)[0] for _ in range(candidates)])
-    patches = np.stack([cell.camera.crop(rgb, xy, S.PATCH_SIZE, S.IMAGE_SIZE) for xy in cands])
-    with torch.no_grad():
-        scores = net.grasp(to_tensor(patches, device)).cpu().numpy()
-    k, a = np.unravel_index(int(np.argmax(scores)), scores.shape)
-    return cands[k], int(a), float(1 / (1 + np.exp(-scores[k, a])))
+    return chooser(cell, rgb, mask, prng)
 
 
 def eval_grasp(cfg, net, device, out: Path, bar) -> tuple[dict, list[dict]]:
@@ -137,6 +132,9 @@ def eval_grasp(cfg, net, device, out: Path, bar) -> tuple[dict, list[dict]]:
     from envs.primitives import grasp
 
     eps = Episodes(cfg, "grasp")
+    from learn.policy import GraspChooser
+
+    chooser = GraspChooser(net, device, cfg.candidates, cfg.symmetries)
     policies = ["model", *cfg.baselines]
     rows, images = [], []
     for i in range(cfg.episodes):
@@ -147,7 +145,7 @@ def eval_grasp(cfg, net, device, out: Path, bar) -> tuple[dict, list[dict]]:
             mask = object_mask(height)
             prng = np.random.default_rng([eps.seed_of(i), policies.index(policy)])
             try:
-                xy, a, p = _grasp_choice(policy, net, cell, rgb, mask, prng, device, cfg.candidates)
+                xy, a, p = _grasp_choice(policy, chooser, cell, rgb, mask, prng)
                 outcome = grasp(cell, float(xy[0]), float(xy[1]), math.radians(S.ANGLE_STEP_DEG * a))
                 success, reason = outcome.success, outcome.reason
             except Discard as err:
@@ -426,12 +424,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=None)
     p.add_argument("--baselines", default="random,heuristic")
     p.add_argument("--candidates", type=int, default=CANDIDATES, help="grasp points the model scores")
+    p.add_argument("--symmetries", action="store_true",
+                   help="score each grasp by the mean over the 8 quarter turns and mirrors of its patch")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         cfg = EvalConfig(checkpoint=a.checkpoint, task=a.task, episodes=a.episodes, objects=a.objects,
                          split=a.split, seed=a.seed, out=a.out,
-                         baselines=tuple(b for b in a.baselines.split(",") if b), candidates=a.candidates)
+                         baselines=tuple(b for b in a.baselines.split(",") if b), candidates=a.candidates,
+                         symmetries=a.symmetries)
         results = run(cfg)
     except (ValueError, FileNotFoundError) as err:
         print(f"evaluate-in-sim: error: {err}", file=sys.stderr)

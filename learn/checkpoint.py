@@ -30,6 +30,16 @@ def save(path: Path, net: MultiTaskNet, norm: dict, extra: dict | None = None) -
     return path
 
 
+def checkpoint_path(path: Path | str) -> Path:
+    """The checkpoint file of a run folder (or the file itself); FileNotFoundError if none."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / CHECKPOINT
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path} (train-mtl writes RUN/{CHECKPOINT})")
+    return path
+
+
 def load(path: Path | str, expect_preset: str | None = None, device: str = "cpu") -> tuple[MultiTaskNet, dict]:
     """Load a checkpoint file, or the one inside a run folder.
 
@@ -37,11 +47,7 @@ def load(path: Path | str, expect_preset: str | None = None, device: str = "cpu"
         FileNotFoundError: no checkpoint there.
         ValueError: it was made with another preset than ``expect_preset``.
     """
-    path = Path(path)
-    if path.is_dir():
-        path = path / CHECKPOINT
-    if not path.is_file():
-        raise FileNotFoundError(f"no checkpoint at {path} (train-mtl writes RUN/{CHECKPOINT})")
+    path = checkpoint_path(path)
     from safetensors import safe_open
 
     with safe_open(str(path), framework="pt") as f:

@@ -101,3 +101,27 @@ def test_augmented_training_runs_every_head(data, tmp_path):
                               batch=4, eval_every=1, augment=True))
     assert {"grasp_error", "grasp_auc", "push_mse", "poke_mse"} <= m.keys()
     assert json.loads((tmp_path / "config.json").read_text())["augment"] is True
+
+
+def test_model_chosen_grasps(run_dir, data, tmp_path, capsys):
+    """A second stage: collect lets a checkpoint choose each grasp; the same seeds give the
+    same data, and the config records which weights chose them."""
+    import h5py
+
+    from learn.data import load_task
+
+    args = ["--task", "grasp", "--n", "4", "--workers", "1", "--model", str(run_dir)]
+    assert collect([*args, "--out", str(tmp_path / "a")]) == 0
+    assert collect([*args, "--out", str(tmp_path / "b")]) == 0
+    a, b = load_task([tmp_path / "a"], "grasp", "train"), load_task([tmp_path / "b"], "grasp", "train")
+    assert len(a["success"]) == 4
+    np.testing.assert_array_equal(a["grasp_xy"], b["grasp_xy"])
+    np.testing.assert_array_equal(a["angle_index"], b["angle_index"])
+    random_rows = load_task([data], "grasp", "train")
+    assert not np.array_equal(a["grasp_xy"], random_rows["grasp_xy"][:4])  # not the random policy's
+    with h5py.File(next((tmp_path / "a").glob("grasp-train-*.h5")), "r") as f:
+        assert len(json.loads(f.attrs["config"])["model"]) == 24
+    assert collect(["--task", "push", "--n", "2", "--out", str(tmp_path / "c"), "--model", str(run_dir)]) == 2
+    assert "does not apply" in capsys.readouterr().err
+    assert collect([*args[:-1], str(tmp_path / "nothing"), "--out", str(tmp_path / "d")]) == 2
+    assert "no checkpoint" in capsys.readouterr().err

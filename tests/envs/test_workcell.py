@@ -116,3 +116,18 @@ def test_divergence_is_reported(box):
     with pytest.raises(PhysicsError):
         cell.run(0.1)
     assert mujoco.mjtWarning  # names come from MuJoCo's enum
+
+
+def test_flat_light_foam_object_is_lifted(tmp_path):
+    """An 8 mm high foam plate at the 20 g mass floor, grasped across its short side, is held:
+    the fingers reach low enough to touch its sides and do not squeeze through it."""
+    from tests.helpers import box_object
+
+    plate = box_object(tmp_path, size=(0.06, 0.04, 0.008), material="foam")
+    assert plate.mass == pytest.approx(0.02)
+    cell = Workcell(plate)
+    cell.reset(np.random.default_rng(0), pose=(0.05, -0.03, 0.0))
+    x, y = cell.object_pose()[:2]
+    outcome = grasp(cell, float(x), float(y), np.pi / 2)  # fingers close along y, the 4 cm side
+    assert outcome.success, outcome
+    assert outcome.opening == pytest.approx(0.04, abs=0.006)  # held by its sides, not crushed

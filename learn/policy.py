@@ -1,0 +1,62 @@
+"""Choosing a grasp with a trained model: shared by `evaluate-in-sim` and staged `collect`.
+
+    >>> chooser = GraspChooser(net, device="cpu")
+    >>> xy, angle_index, probability = chooser(cell, rgb, mask, rng)
+
+The chooser samples ``candidates`` points on the object's image region (as collection
+samples its one random point), crops the 64x64 patch around each, scores the 18 angles of
+every patch with the grasp head, and returns the best (point, angle).
+
+With ``symmetries`` the score of each (patch, angle) is the mean logit over the eight
+quarter turns and mirror images of the patch, each read at the angle that the transform
+maps the grasp to (``learn.augment``). A top-down grasp's outcome does not change when the
+whole scene is turned or mirrored, so the eight are eight views of one question; their mean
+has less of the noise that an argmax over 1,152 scores otherwise picks out.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from collect import schema as S
+
+CANDIDATES = 64  # grasp points scored per choice (x 18 angles each)
+
+
+def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False) -> np.ndarray:
+    """(K, 18) grasp logits of uint8 patches (K, 64, 64, 3); with ``symmetries``, the mean over the 8."""
+    import torch
+
+    from learn import augment
+    from learn.model import to_tensor
+
+    x = torch.as_tensor(patches)
+    transforms = augment.ALL if symmetries else [(0, 0)]
+    total = np.zeros((len(patches), S.N_ANGLES))
+    angle = torch.arange(S.N_ANGLES)
+    with torch.no_grad():
+        for k, f in transforms:
+            g = np.tile([k, f], (len(patches), 1))
+            out = net.grasp(to_tensor(augment.images(x, g).numpy(), device)).cpu().numpy()
+            # the grasp at angle a of the patch is the grasp at angle a' of the transformed patch
+            moved = augment.angles(angle, np.tile([k, f], (S.N_ANGLES, 1))).numpy()
+            total += out[:, moved]
+    return total / len(transforms)
+
+
+class GraspChooser:
+    """Callable (cell, rgb, mask, rng) -> (table xy m, angle index, predicted success)."""
+
+    def __init__(self, net, device="cpu", candidates: int = CANDIDATES, symmetries: bool = False):
+        if "grasp" not in net.tasks:
+            raise ValueError(f"the checkpoint has no grasp head (it has {', '.join(net.tasks)})")
+        self.net, self.device, self.candidates, self.symmetries = net, device, candidates, symmetries
+
+    def __call__(self, cell, rgb: np.ndarray, mask: np.ndarray, rng: np.random.Generator):
+        from collect.episodes import sample_on_mask
+
+        cands = np.array([sample_on_mask(cell, mask, rng)[0] for _ in range(self.candidates)])
+        patches = np.stack([cell.camera.crop(rgb, xy, S.PATCH_SIZE, S.IMAGE_SIZE) for xy in cands])
+        scores = grasp_logits(self.net, patches, self.device, self.symmetries)
+        k, a = np.unravel_index(int(np.argmax(scores)), scores.shape)
+        return cands[k], int(a), float(1 / (1 + np.exp(-scores[k, a])))
