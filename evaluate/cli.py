@@ -75,6 +75,15 @@ def wilson(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+def mcnemar(model: list[int], baseline: list[int]) -> dict:
+    """Paired comparison of two policies' successes on the same episodes: the episodes only
+    one of them won, and the exact two-sided McNemar p-value (a binomial test on those)."""
+    b = sum(1 for m, x in zip(model, baseline, strict=True) if m and not x)
+    c = sum(1 for m, x in zip(model, baseline, strict=True) if x and not m)
+    tail = sum(math.comb(b + c, k) for k in range(min(b, c) + 1)) / 2 ** (b + c)
+    return {"model_only": b, "baseline_only": c, "p_value": min(1.0, 2 * tail)}
+
+
 def mean_ci(values: list[float]) -> dict:
     a = np.asarray(values, dtype=float)
     half = 1.96 * a.std(ddof=1) / np.sqrt(len(a)) if len(a) > 1 else float("nan")
@@ -161,6 +170,9 @@ def eval_grasp(cfg, net, device, out: Path, bar) -> tuple[dict, list[dict]]:
         s = [r["success"] for r in rows if r["policy"] == policy]
         result[policy] = {"success_rate": sum(s) / len(s), "trials": len(s), "successes": sum(s),
                           "ci95": list(wilson(sum(s), len(s)))}
+        if policy != "model":  # rows hold each episode's policies in order, so they pair up
+            model = [r["success"] for r in rows if r["policy"] == "model"]
+            result[policy]["paired_with_model"] = mcnemar(model, s)
     _save_grid(images, out / "rollouts_grasp.png", cols=len(policies))
     return result, rows
 
@@ -401,8 +413,11 @@ def format_table(results: dict) -> str:
     for task, res in results.items():
         for policy, r in res.items():
             if task == "grasp":
+                paired = r.get("paired_with_model")
+                vs = (f"  model alone won {paired['model_only']}, it alone {paired['baseline_only']} "
+                      f"(McNemar p={paired['p_value']:.3g})") if paired else ""
                 lines.append(f"grasp  {policy:12s} success {r['success_rate']:6.1%}  "
-                             f"95% CI [{r['ci95'][0]:.1%}, {r['ci95'][1]:.1%}]  n={r['trials']}")
+                             f"95% CI [{r['ci95'][0]:.1%}, {r['ci95'][1]:.1%}]  n={r['trials']}{vs}")
             elif task == "push":
                 e = r["position_error_cm"]
                 lines.append(f"push   {policy:12s} goal error {e['mean']:5.2f} cm  95% CI [{e['ci95'][0]:.2f}, "
