@@ -51,8 +51,6 @@ class EvalConfig:
     """Grasp points on the object's image region that the model scores (each at 18 angles)."""
     symmetries: bool = False
     """Score each grasp by the mean over the 8 quarter turns and mirrors of its patch."""
-    risk: float = 0.0
-    """With symmetries: subtract this many standard deviations of the 8 views' logits."""
 
     def __post_init__(self):
         if self.task not in TASK_CHOICES:
@@ -145,7 +143,7 @@ def eval_grasp(cfg, net, device, out: Path, bar) -> tuple[dict, list[dict]]:
     eps = Episodes(cfg, "grasp")
     from learn.policy import GraspChooser
 
-    chooser = GraspChooser(net, device, cfg.candidates, cfg.symmetries, cfg.risk)
+    chooser = GraspChooser(net, device, cfg.candidates, cfg.symmetries)
     policies = ["model", *cfg.baselines]
     rows, images = [], []
     for i in range(cfg.episodes):
@@ -443,15 +441,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--candidates", type=int, default=CANDIDATES, help="grasp points the model scores")
     p.add_argument("--symmetries", action="store_true",
                    help="score each grasp by the mean over the 8 quarter turns and mirrors of its patch")
-    p.add_argument("--risk", type=float, default=0.0,
-                   help="with --symmetries: rank by the views' mean logit less RISK standard deviations")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         cfg = EvalConfig(checkpoint=a.checkpoint, task=a.task, episodes=a.episodes, objects=a.objects,
                          split=a.split, seed=a.seed, out=a.out,
                          baselines=tuple(b for b in a.baselines.split(",") if b), candidates=a.candidates,
-                         symmetries=a.symmetries, risk=a.risk)
+                         symmetries=a.symmetries)
         results = run(cfg)
     except (ValueError, FileNotFoundError) as err:
         print(f"evaluate-in-sim: error: {err}", file=sys.stderr)

@@ -23,10 +23,8 @@ from collect import schema as S
 CANDIDATES = 64  # grasp points scored per choice (x 18 angles each)
 
 
-def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False, risk: float = 0.0) -> np.ndarray:
-    """(K, 18) grasp logits of uint8 patches (K, 64, 64, 3); with ``symmetries``, the mean over
-    the 8 views less ``risk`` times their standard deviation (a grasp the views disagree on
-    ranks lower)."""
+def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False) -> np.ndarray:
+    """(K, 18) grasp logits of uint8 patches (K, 64, 64, 3); with ``symmetries``, the mean over the 8."""
     import torch
 
     from learn import augment
@@ -34,7 +32,7 @@ def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False, ris
 
     x = torch.as_tensor(patches)
     transforms = augment.ALL if symmetries else [(0, 0)]
-    views = []
+    total = np.zeros((len(patches), S.N_ANGLES))
     angle = torch.arange(S.N_ANGLES)
     with torch.no_grad():
         for k, f in transforms:
@@ -42,28 +40,23 @@ def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False, ris
             out = net.grasp(to_tensor(augment.images(x, g).numpy(), device)).cpu().numpy()
             # the grasp at angle a of the patch is the grasp at angle a' of the transformed patch
             moved = augment.angles(angle, np.tile([k, f], (S.N_ANGLES, 1))).numpy()
-            views.append(out[:, moved])
-    views = np.stack(views)
-    return views.mean(axis=0) - (risk * views.std(axis=0) if risk else 0.0)
+            total += out[:, moved]
+    return total / len(transforms)
 
 
 class GraspChooser:
     """Callable (cell, rgb, mask, rng) -> (table xy m, angle index, predicted success)."""
 
-    def __init__(self, net, device="cpu", candidates: int = CANDIDATES, symmetries: bool = False,
-                 risk: float = 0.0):
+    def __init__(self, net, device="cpu", candidates: int = CANDIDATES, symmetries: bool = False):
         if "grasp" not in net.tasks:
             raise ValueError(f"the checkpoint has no grasp head (it has {', '.join(net.tasks)})")
-        if risk and not symmetries:
-            raise ValueError("risk weighs the spread over the 8 symmetric views: it needs symmetries")
-        self.net, self.device, self.candidates = net, device, candidates
-        self.symmetries, self.risk = symmetries, risk
+        self.net, self.device, self.candidates, self.symmetries = net, device, candidates, symmetries
 
     def __call__(self, cell, rgb: np.ndarray, mask: np.ndarray, rng: np.random.Generator):
         from collect.episodes import sample_on_mask
 
         cands = np.array([sample_on_mask(cell, mask, rng)[0] for _ in range(self.candidates)])
         patches = np.stack([cell.camera.crop(rgb, xy, S.PATCH_SIZE, S.IMAGE_SIZE) for xy in cands])
-        scores = grasp_logits(self.net, patches, self.device, self.symmetries, self.risk)
+        scores = grasp_logits(self.net, patches, self.device, self.symmetries)
         k, a = np.unravel_index(int(np.argmax(scores)), scores.shape)
         return cands[k], int(a), float(1 / (1 + np.exp(-scores[k, a])))
