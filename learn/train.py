@@ -51,6 +51,8 @@ class TrainConfig:
     """RMSProp's squared-gradient averaging constant."""
     lr_step: int = 5000
     """Iterations between x0.1 learning-rate drops."""
+    warmup: int = 0
+    """Iterations over which the learning rate rises linearly to lr (0: none, as in the paper)."""
     eval_every: int = 200
     device: str = "auto"
     seed: int = 0
@@ -72,8 +74,10 @@ class TrainConfig:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
         if self.n_grasp + self.n_push + self.n_poke == 0:
             raise ValueError("all of --n-grasp, --n-push, --n-poke are 0: nothing to train")
-        if self.iters < 1 or self.batch < 1 or self.eval_every < 1:
-            raise ValueError("--iters, --batch and --eval-every must be >= 1")
+        if self.iters < 1 or self.batch < 1 or self.eval_every < 1 or self.lr_step < 1:
+            raise ValueError("--iters, --batch, --eval-every and --lr-step must be >= 1")
+        if self.warmup < 0:
+            raise ValueError(f"--warmup must be >= 0, got {self.warmup}")
         if self.device not in ("auto", "cpu", "cuda"):
             raise ValueError(f"--device must be auto, cpu or cuda, got {self.device!r}")
         if not self.data:
@@ -256,7 +260,8 @@ def run(cfg: TrainConfig) -> dict:
     rng = np.random.default_rng(cfg.seed)
     net = MultiTaskNet(cfg.arch, tuple(train)).to(device)
     opt = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.decay, momentum=cfg.momentum)
-    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.lr_step, gamma=0.1)
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda i: min(1.0, (i + 1) / cfg.warmup if cfg.warmup else 1.0) * 0.1 ** (i // cfg.lr_step))
     dev = {task: {k: torch.as_tensor(v) for k, v in arrays.items()} for task, arrays in train.items()}
     stats = {task: (torch.tensor(n["mean"]), torch.tensor(n["std"])) for task, n in norm.items()}
     writer = None
@@ -336,6 +341,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fold", type=int, default=0)
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--lr-step", type=int, default=5000, help="iterations between x0.1 lr drops")
+    p.add_argument("--warmup", type=int, default=0, help="iterations of linear lr warm-up (0: none)")
     p.add_argument("--augment", action="store_true",
                    help="train on the view's 8 exact symmetries (quarter turns, mirrors); not in the paper")
     a = p.parse_args(argv)
@@ -346,7 +352,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = TrainConfig(data=tuple(a.data), out=a.out, n_grasp=a.n_grasp, n_push=a.n_push, n_poke=a.n_poke,
                           arch=a.arch, iters=a.iters, batch=a.batch, lr=a.lr, eval_every=a.eval_every,
                           device=a.device, seed=a.seed, fold=a.fold, threads=a.threads, lr_step=a.lr_step,
-                          augment=a.augment)
+                          augment=a.augment, warmup=a.warmup)
         m = run(cfg)
     except (ValueError, FileNotFoundError, DatasetError) as err:
         print(f"train-mtl: error: {err}", file=sys.stderr)

@@ -127,3 +127,18 @@ def test_model_chosen_grasps(run_dir, data, tmp_path, capsys):
     assert "does not apply" in capsys.readouterr().err
     assert collect([*args[:-1], str(tmp_path / "nothing"), "--out", str(tmp_path / "d")]) == 2
     assert "no checkpoint" in capsys.readouterr().err
+
+
+def test_warmup_and_lr_drops_follow_the_schedule(data, tmp_path):
+    """The lr column of metrics.csv (the rate for the next iteration) rises linearly over
+    --warmup iterations and drops x0.1 every --lr-step, as StepLR would alone."""
+    train_run(TrainConfig(data=(str(data),), out=str(tmp_path), n_grasp=6, iters=4, batch=4, eval_every=1,
+                          lr=0.001, warmup=4, lr_step=3))
+    lines = (tmp_path / "metrics.csv").read_text().splitlines()[1:]
+    lrs = [float(line.split(",")[1]) for line in lines]
+    np.testing.assert_allclose(lrs, [0.0005, 0.00075, 0.0001, 0.0001])
+
+
+def test_bad_warmup_is_an_error(data, tmp_path, capsys):
+    assert train(["--data", str(data), "--n-grasp", "4", "--warmup", "-1", "--out", str(tmp_path)]) == 2
+    assert "--warmup" in capsys.readouterr().err
