@@ -119,8 +119,8 @@ def _cell(obj):
     return cells[obj.object_id]
 
 
-def _run_shard(args: tuple[CollectConfig, int, str]) -> dict:
-    cfg, index, out = args
+def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
+    cfg, index, out, fields = args
     from collect import schema as S
     from collect.episodes import EPISODES, Discard, episode_seed
     from collect.writer import ShardWriter
@@ -156,7 +156,7 @@ def _run_shard(args: tuple[CollectConfig, int, str]) -> dict:
     stats = {"episodes": last - first, "rows": len(writer.rows), "successes": successes,
              "discarded": dict(discarded), "seconds": time.perf_counter() - t0,
              "step_seconds": step_s, "physics_steps": steps}
-    writer.attrs = {S.ATTR_CONFIG: cfg.data_fields(), S.ATTR_STATS: stats, S.ATTR_FIRST_EPISODE: first}
+    writer.attrs = {S.ATTR_CONFIG: fields, S.ATTR_STATS: stats, S.ATTR_FIRST_EPISODE: first}
     writer.finalize()
     return {"shard": path.name, **stats}
 
@@ -177,7 +177,7 @@ def _read_stats(path: Path) -> dict | None:
         return None
 
 
-def _prepare_out(cfg: CollectConfig) -> Path:
+def _prepare_out(cfg: CollectConfig, fields: dict) -> Path:
     out = Path(cfg.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -190,9 +190,9 @@ def _prepare_out(cfg: CollectConfig) -> Path:
     pattern = f"{cfg.task}-{cfg.split}-*.h5"
     if config_path.exists():
         old = json.loads(config_path.read_text())
-        if old != cfg.data_fields():
+        if old != fields:
             if not cfg.overwrite:
-                diff = {k: (old.get(k), v) for k, v in cfg.data_fields().items() if old.get(k) != v}
+                diff = {k: (old.get(k), v) for k, v in fields.items() if old.get(k) != v}
                 raise ValueError(
                     f"{out} holds {cfg.task}/{cfg.split} data made with another config "
                     f"(old, new: {diff}); use another --out, the same settings, or --overwrite")
@@ -201,7 +201,7 @@ def _prepare_out(cfg: CollectConfig) -> Path:
     for p in out.glob(f".{pattern}.tmp"):
         p.unlink()  # left by a killed run
     tmp = config_path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(cfg.data_fields(), indent=1))
+    tmp.write_text(json.dumps(fields, indent=1))
     os.replace(tmp, config_path)
     return out
 
@@ -218,7 +218,8 @@ def run(cfg: CollectConfig) -> dict:
         from learn.policy import GraspChooser
 
         GraspChooser(load(cfg.model)[0])
-    out = _prepare_out(cfg)
+    fields = cfg.data_fields()  # once: with --model it hashes the checkpoint
+    out = _prepare_out(cfg, fields)
     n_shards = -(-cfg.n // cfg.shard_size)
     done, todo = [], []
     for i in range(n_shards):
@@ -240,7 +241,7 @@ def run(cfg: CollectConfig) -> dict:
             bar.set_postfix(success=f"{sum(x['successes'] for x in results) / rows:.1%}", refresh=False)
         log.debug("shard %s: %d rows in %.1f s", r["shard"], r["rows"], r["seconds"])
 
-    jobs = [(cfg, i, str(out)) for i in todo]
+    jobs = [(cfg, i, str(out), fields) for i in todo]
     if workers == 1:
         _init_worker(cfg.objects, cfg.split, cfg.model)
         for job in jobs:
@@ -266,7 +267,7 @@ def run(cfg: CollectConfig) -> dict:
         "wall_seconds": wall, "episodes_per_second": ran_episodes / wall if wall > 0 and ran_episodes else None,
         "physics_seconds": sum(r["step_seconds"] for r in ran),
         "worker_seconds": sum(r["seconds"] for r in ran), "workers": workers,
-        "config": cfg.data_fields(),
+        "config": fields,
     }
     if summary["physics_seconds"]:
         summary["worker_time_over_physics"] = summary["worker_seconds"] / summary["physics_seconds"]

@@ -166,12 +166,13 @@ def eval_grasp(cfg, net, device, out: Path, bar) -> tuple[dict, list[dict]]:
                 images.append((f"grasp ep{i} {policy}: {reason}", _draw_grasp(cell, rgb, xy, a)))
         bar.update(1)
     result = {}
+    # rows hold each episode's policies in order, so the lists below pair up episode by episode
+    model = [r["success"] for r in rows if r["policy"] == "model"]
     for policy in policies:
         s = [r["success"] for r in rows if r["policy"] == policy]
         result[policy] = {"success_rate": sum(s) / len(s), "trials": len(s), "successes": sum(s),
                           "ci95": list(wilson(sum(s), len(s)))}
-        if policy != "model":  # rows hold each episode's policies in order, so they pair up
-            model = [r["success"] for r in rows if r["policy"] == "model"]
+        if policy != "model":
             result[policy]["paired_with_model"] = mcnemar(model, s)
     _save_grid(images, out / "rollouts_grasp.png", cols=len(policies))
     return result, rows

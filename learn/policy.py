@@ -32,16 +32,13 @@ def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False) -> 
 
     x = torch.as_tensor(patches)
     transforms = augment.ALL if symmetries else [(0, 0)]
-    total = np.zeros((len(patches), S.N_ANGLES))
+    views = torch.cat([augment.images(x, np.tile(g, (len(x), 1))) for g in transforms])
+    with torch.no_grad():  # one forward pass over every view; eval-mode BatchNorm keeps them apart
+        out = net.grasp(to_tensor(views.numpy(), device)).cpu().numpy().reshape(len(transforms), len(x), -1)
     angle = torch.arange(S.N_ANGLES)
-    with torch.no_grad():
-        for k, f in transforms:
-            g = np.tile([k, f], (len(patches), 1))
-            out = net.grasp(to_tensor(augment.images(x, g).numpy(), device)).cpu().numpy()
-            # the grasp at angle a of the patch is the grasp at angle a' of the transformed patch
-            moved = augment.angles(angle, np.tile([k, f], (S.N_ANGLES, 1))).numpy()
-            total += out[:, moved]
-    return total / len(transforms)
+    # the grasp at angle a of the patch is the grasp at angle a' of the transformed patch
+    moved = [augment.angles(angle, np.tile(g, (S.N_ANGLES, 1))).numpy() for g in transforms]
+    return np.mean([o[:, m] for o, m in zip(out, moved, strict=True)], axis=0)
 
 
 class GraspChooser:

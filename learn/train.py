@@ -260,8 +260,12 @@ def run(cfg: TrainConfig) -> dict:
     rng = np.random.default_rng(cfg.seed)
     net = MultiTaskNet(cfg.arch, tuple(train)).to(device)
     opt = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.decay, momentum=cfg.momentum)
-    sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda i: min(1.0, (i + 1) / cfg.warmup if cfg.warmup else 1.0) * 0.1 ** (i // cfg.lr_step))
+
+    def lr_factor(i: int) -> float:  # i optimizer steps taken so far
+        ramp = min(1.0, (i + 1) / cfg.warmup) if cfg.warmup else 1.0
+        return ramp * 0.1 ** (i // cfg.lr_step)
+
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
     dev = {task: {k: torch.as_tensor(v) for k, v in arrays.items()} for task, arrays in train.items()}
     stats = {task: (torch.tensor(n["mean"]), torch.tensor(n["std"])) for task, n in norm.items()}
     writer = None
