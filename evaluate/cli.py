@@ -84,6 +84,29 @@ def mcnemar(model: list[int], baseline: list[int]) -> dict:
     return {"model_only": b, "baseline_only": c, "p_value": min(1.0, 2 * tail)}
 
 
+BOOTSTRAP_RESAMPLES = 2000
+
+
+def difference_by_object(model: list[int], baseline: list[int], objects: list[str], seed: int = 0) -> dict:
+    """Model's success rate less the baseline's on the same episodes, with a 95% interval that
+    resamples objects, not episodes (percentile bootstrap over objects, their episodes together).
+
+    Episodes of one object share its shape and material, so they are not independent: with
+    few objects the episode-level intervals (Wilson, McNemar) are too narrow. The population
+    a claim about novel objects is about is objects, and this interval is drawn over them.
+    """
+    ids = sorted(set(objects))
+    index = {o: k for k, o in enumerate(ids)}
+    obj = np.array([index[o] for o in objects])
+    diff = np.asarray(model, dtype=float) - np.asarray(baseline, dtype=float)
+    sums = np.bincount(obj, weights=diff, minlength=len(ids))
+    counts = np.bincount(obj, minlength=len(ids)).astype(float)
+    draws = np.random.default_rng(seed).integers(len(ids), size=(BOOTSTRAP_RESAMPLES, len(ids)))
+    resampled = sums[draws].sum(axis=1) / counts[draws].sum(axis=1)
+    lo, hi = np.percentile(resampled, [2.5, 97.5])
+    return {"difference": float(diff.mean()), "ci95_by_object": [float(lo), float(hi)], "objects": len(ids)}
+
+
 def mean_ci(values: list[float]) -> dict:
     a = np.asarray(values, dtype=float)
     half = 1.96 * a.std(ddof=1) / np.sqrt(len(a)) if len(a) > 1 else float("nan")
@@ -168,12 +191,14 @@ def eval_grasp(cfg, net, device, out: Path, bar) -> tuple[dict, list[dict]]:
     result = {}
     # rows hold each episode's policies in order, so the lists below pair up episode by episode
     model = [r["success"] for r in rows if r["policy"] == "model"]
+    objects = [r["object_id"] for r in rows if r["policy"] == "model"]
     for policy in policies:
         s = [r["success"] for r in rows if r["policy"] == policy]
         result[policy] = {"success_rate": sum(s) / len(s), "trials": len(s), "successes": sum(s),
                           "ci95": list(wilson(sum(s), len(s)))}
         if policy != "model":
-            result[policy]["paired_with_model"] = mcnemar(model, s)
+            result[policy]["paired_with_model"] = {**mcnemar(model, s),
+                                                   **difference_by_object(model, s, objects)}
     _save_grid(images, out / "rollouts_grasp.png", cols=len(policies))
     return result, rows
 
@@ -416,7 +441,9 @@ def format_table(results: dict) -> str:
             if task == "grasp":
                 paired = r.get("paired_with_model")
                 vs = (f"  model alone won {paired['model_only']}, it alone {paired['baseline_only']} "
-                      f"(McNemar p={paired['p_value']:.3g})") if paired else ""
+                      f"(McNemar p={paired['p_value']:.3g}); model - it {paired['difference']:+.1%}, "
+                      f"95% CI over {paired['objects']} objects [{paired['ci95_by_object'][0]:+.1%}, "
+                      f"{paired['ci95_by_object'][1]:+.1%}]") if paired else ""
                 lines.append(f"grasp  {policy:12s} success {r['success_rate']:6.1%}  "
                              f"95% CI [{r['ci95'][0]:.1%}, {r['ci95'][1]:.1%}]  n={r['trials']}{vs}")
             elif task == "push":

@@ -67,6 +67,8 @@ def test_evaluate_writes_results(run_dir, tmp_path):
     assert lo <= r["grasp"]["random"]["success_rate"] <= hi
     paired = r["grasp"]["heuristic"]["paired_with_model"]
     assert paired["model_only"] + paired["baseline_only"] <= 2 and 0 < paired["p_value"] <= 1
+    lo, hi = paired["ci95_by_object"]
+    assert -1 <= lo <= paired["difference"] <= hi <= 1 and paired["objects"] >= 1
     assert set(r["push"]) >= {"model", "no push", "true action"}
     assert (tmp_path / "results.png").stat().st_size > 0 and (tmp_path / "episodes.csv").is_file()
 
