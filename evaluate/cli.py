@@ -394,6 +394,39 @@ def plot_results(results: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def plot_objects(rows: list[dict], path: Path) -> None:
+    """Per-object grasp success, the model against each baseline: one point per object, its
+    area the object's episodes; points above the diagonal are objects the model grasps better."""
+    rows = [r for r in rows if r["task"] == "grasp"]
+    baselines = [p for p in dict.fromkeys(r["policy"] for r in rows) if p != "model"]
+    if not baselines:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rate: dict = {}
+    for r in rows:
+        rate.setdefault((r["policy"], r["object_id"]), []).append(r["success"])
+    objects = sorted({r["object_id"] for r in rows})
+    model = np.array([np.mean(rate["model", o]) for o in objects])
+    size = np.array([len(rate["model", o]) for o in objects])
+    fig, axes = plt.subplots(1, len(baselines), figsize=(4 * len(baselines), 4), squeeze=False)
+    for ax, b in zip(axes[0], baselines, strict=True):
+        other = np.array([np.mean(rate[b, o]) for o in objects])
+        ax.plot([0, 1], [0, 1], color="0.7", lw=1, zorder=0)
+        ax.scatter(other, model, s=12 * size, alpha=0.5, color="tab:blue", edgecolor="k", lw=0.5)
+        for k in np.argsort(-np.abs(model - other))[:3]:  # name the objects that differ most
+            if model[k] != other[k]:
+                ax.annotate(objects[k], (other[k], model[k]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        ax.set(xlim=(-0.05, 1.05), ylim=(-0.05, 1.05), aspect="equal", xlabel=f"{b} success",
+               ylabel="model success", title=f"{len(objects)} objects: model vs {b}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def run(cfg: EvalConfig) -> dict:
     import envs  # noqa: F401
     from learn import checkpoint
@@ -431,6 +464,7 @@ def run(cfg: EvalConfig) -> dict:
         w.writeheader()
         w.writerows(rows)
     plot_results(results, out / "results.png")
+    plot_objects(rows, out / "objects_grasp.png")
     return results
 
 

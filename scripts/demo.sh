@@ -19,4 +19,4 @@ $B/collect --task poke --n 200 --out "$OUT/data" --split test
 $B/train-mtl --data "$OUT/data" --n-grasp 7500 --n-push 1400 --n-poke 750 --arch small --iters 1200 \
   --lr 0.0002 --eval-every 200 --out "$OUT/run"
 $B/evaluate-in-sim --checkpoint "$OUT/run" --task all --episodes 100 --out "$OUT/eval"
-echo "results: $OUT/eval/results.json, plot: $OUT/eval/results.png, rollouts: $OUT/eval/rollouts_*.png"
+echo "results: $OUT/eval/results.json, plots: $OUT/eval/results.png and objects_grasp.png, rollouts: $OUT/eval/rollouts_*.png"

@@ -71,6 +71,7 @@ def test_evaluate_writes_results(run_dir, tmp_path):
     assert -1 <= lo <= paired["difference"] <= hi <= 1 and paired["objects"] >= 1
     assert set(r["push"]) >= {"model", "no push", "true action"}
     assert (tmp_path / "results.png").stat().st_size > 0 and (tmp_path / "episodes.csv").is_file()
+    assert (tmp_path / "objects_grasp.png").stat().st_size > 0
 
 
 def test_evaluation_is_deterministic(run_dir, tmp_path):
