@@ -417,9 +417,12 @@ def plot_objects(rows: list[dict], path: Path) -> None:
         other = np.array([np.mean(rate[b, o]) for o in objects])
         ax.plot([0, 1], [0, 1], color="0.7", lw=1, zorder=0)
         ax.scatter(other, model, s=12 * size, alpha=0.5, color="tab:blue", edgecolor="k", lw=0.5)
-        for k in np.argsort(-np.abs(model - other))[:3]:  # name the objects that differ most
+        names: dict = {}  # the objects that differ most, one label per spot
+        for k in np.argsort(-np.abs(model - other), kind="stable")[:3]:
             if model[k] != other[k]:
-                ax.annotate(objects[k], (other[k], model[k]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+                names.setdefault((other[k], model[k]), []).append(objects[k])
+        for xy, ids in names.items():
+            ax.annotate(", ".join(ids), xy, fontsize=7, xytext=(3, 3), textcoords="offset points")
         ax.set(xlim=(-0.05, 1.05), ylim=(-0.05, 1.05), aspect="equal", xlabel=f"{b} success",
                ylabel="model success", title=f"{len(objects)} objects: model vs {b}")
     fig.tight_layout()
