@@ -35,21 +35,33 @@ def object_mask(height: np.ndarray) -> np.ndarray:
     return height > MASK_HEIGHT
 
 
-def sample_on_mask(cell: Workcell, mask: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """A uniformly drawn point of the object's image region: (table xy m, pixel uv)."""
+def _mask_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     rows, cols = np.nonzero(mask)
     if len(rows) == 0:
         raise Discard("object not visible")
-    k = int(rng.integers(len(rows)))
-    uv = np.array([cols[k], rows[k]], dtype=float) + rng.uniform(0, 1, 2)
-    return cell.camera.pixel_to_table(uv[None])[0], uv
+    return rows, cols
+
+
+def samples_on_mask(cell: Workcell, mask: np.ndarray, rng: np.random.Generator,
+                    n: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``n`` uniformly drawn points of the object's image region, each (table xy m, pixel uv)."""
+    rows, cols = _mask_pixels(mask)
+    out = []
+    for _ in range(n):
+        k = int(rng.integers(len(rows)))
+        uv = np.array([cols[k], rows[k]], dtype=float) + rng.uniform(0, 1, 2)
+        out.append((cell.camera.pixel_to_table(uv[None])[0], uv))
+    return out
+
+
+def sample_on_mask(cell: Workcell, mask: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A uniformly drawn point of the object's image region: (table xy m, pixel uv)."""
+    return samples_on_mask(cell, mask, rng, 1)[0]
 
 
 def mask_points(cell: Workcell, mask: np.ndarray) -> np.ndarray:
     """(M, 2) table xy (m) of the mask's pixel centres."""
-    rows, cols = np.nonzero(mask)
-    if len(rows) == 0:
-        raise Discard("object not visible")
+    rows, cols = _mask_pixels(mask)
     return cell.camera.pixel_to_table(np.c_[cols + 0.5, rows + 0.5])
 
 

@@ -162,10 +162,9 @@ def eval_grasp(cfg, net, device, out: Path, bar) -> tuple[dict, list[dict]]:
     from collect import schema as S
     from collect.episodes import Discard, object_mask
     from envs.primitives import grasp
-
-    eps = Episodes(cfg, "grasp")
     from learn.policy import GraspChooser
 
+    eps = Episodes(cfg, "grasp")
     chooser = GraspChooser(net, device, cfg.candidates, cfg.symmetries)
     policies = ["model", *cfg.baselines]
     rows, images = [], []

@@ -50,9 +50,9 @@ class GraspChooser:
         self.net, self.device, self.candidates, self.symmetries = net, device, candidates, symmetries
 
     def __call__(self, cell, rgb: np.ndarray, mask: np.ndarray, rng: np.random.Generator):
-        from collect.episodes import sample_on_mask
+        from collect.episodes import samples_on_mask
 
-        cands = np.array([sample_on_mask(cell, mask, rng)[0] for _ in range(self.candidates)])
+        cands = np.array([xy for xy, _ in samples_on_mask(cell, mask, rng, self.candidates)])
         patches = np.stack([cell.camera.crop(rgb, xy, S.PATCH_SIZE, S.IMAGE_SIZE) for xy in cands])
         scores = grasp_logits(self.net, patches, self.device, self.symmetries)
         k, a = np.unravel_index(int(np.argmax(scores)), scores.shape)
