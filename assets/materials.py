@@ -8,9 +8,13 @@ The poke task only teaches something if the tactile response differs between obj
 way the camera can see, as it did for the real robot (a foam toy looks and feels unlike a
 metal can). So colour family and contact stiffness come from the same class.
 
-``solref`` is MuJoCo's (timeconst s, dampratio): the contact's spring-damper time constant.
-A smaller timeconst is a stiffer contact. It must stay >= 2 x the simulation timestep
-(MuJoCo clamps it otherwise), so the stiffest class sits at 0.004 s for a 2 ms step.
+``solref`` is MuJoCo's (timeconst s, dampratio) for the object's contacts with the table
+and the fingers. ``stiffness`` is what the poke probe feels: the probe-object contact's
+spring constant in N/mm, the same for a light and a heavy object of one class. MuJoCo's
+soft contacts are mass-normalised (a timeconst gives a stiffness proportional to the
+contact's effective mass), so ``envs.workcell`` turns ``stiffness`` into a per-object
+solref of the probe's contact pair. It is looked up here by the class's name, so object
+sets built before it existed need no rebuild.
 Densities are those of hollow household objects of each class, not of the bulk material,
 so that the largest objects stay liftable by a 20 N gripper.
 """
@@ -20,17 +24,26 @@ from __future__ import annotations
 import numpy as np
 
 # name: density kg/m^3, friction (slide), solref timeconst s, solimp (dmin, dmax, width m),
-# and the colour family as an RGB centre with a spread.
+# probe contact stiffness N/mm (each class about 2.5x the next softer one), and the
+# colour family as an RGB centre with a spread.
 MATERIALS: dict[str, dict] = {
-    "foam": {"density": 60.0, "friction": 0.9, "timeconst": 0.030, "solimp": (0.6, 0.9, 0.010),
+    "foam": {"density": 60.0, "friction": 0.9, "timeconst": 0.030, "solimp": (0.6, 0.9, 0.010), "stiffness": 1.0,
              "rgb": (0.95, 0.85, 0.25), "spread": 0.08},
-    "rubber": {"density": 700.0, "friction": 1.1, "timeconst": 0.012, "solimp": (0.8, 0.95, 0.004),
+    "rubber": {"density": 700.0, "friction": 1.1, "timeconst": 0.012, "solimp": (0.8, 0.95, 0.004), "stiffness": 2.5,
                "rgb": (0.75, 0.15, 0.15), "spread": 0.10},
-    "wood": {"density": 450.0, "friction": 0.7, "timeconst": 0.006, "solimp": (0.9, 0.95, 0.002),
+    "wood": {"density": 450.0, "friction": 0.7, "timeconst": 0.006, "solimp": (0.9, 0.95, 0.002), "stiffness": 6.0,
              "rgb": (0.55, 0.38, 0.2), "spread": 0.08},
-    "metal": {"density": 900.0, "friction": 0.5, "timeconst": 0.004, "solimp": (0.95, 0.99, 0.001),
+    "metal": {"density": 900.0, "friction": 0.5, "timeconst": 0.004, "solimp": (0.95, 0.99, 0.001), "stiffness": 15.0,
               "rgb": (0.45, 0.55, 0.75), "spread": 0.08},
 }
+
+
+def probe_stiffness(material: dict) -> float:
+    """The probe contact's stiffness (N/mm) of an object's material, by its class name."""
+    name = material["name"]
+    if name not in MATERIALS:
+        raise ValueError(f"unknown material {name!r}; choose one of {sorted(MATERIALS)}")
+    return MATERIALS[name]["stiffness"]
 
 
 def draw_material(rng: np.random.Generator, name: str | None = None) -> dict:

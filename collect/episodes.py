@@ -11,10 +11,11 @@ cannot count raises ``Discard`` with the reason.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from collect import schema as S
-from envs.primitives import grasp, poke, push
+from envs.primitives import POKE_FLAT, grasp, poke, poke_pose, push
 from envs.workcell import IKError, PhysicsError, Workcell
 
 MASK_HEIGHT = 0.003  # m: a pixel seen higher than this above the table is the object
@@ -24,6 +25,9 @@ PUSH_LENGTH = (0.03, 0.10)  # m, how far past the silhouette's edge a push conti
 PUSH_HEIGHT = (0.005, 0.03)  # m, z_push_height: the fingers' lowest point above the table
 PUSH_REACH = 0.22  # m, start and end of a push stay inside [-0.22, 0.22]^2
 PUSH_MISS = 1.3  # lateral offsets up to 1.3 x the half-width: some pushes miss, as in the real data
+POKE_TRIES = 32  # points drawn on the object before a poke episode is given up
+POKE_STILL = 1.0  # s, the longest wait for the object to come to rest before a poke
+POKE_LEVEL = 5  # px, side of the window over which the height map must be level for a poke point
 
 
 class Discard(Exception):
@@ -80,8 +84,12 @@ def _guarded(fn, *args):
         raise Discard("target unreachable") from None
 
 
-def _scene(cell: Workcell, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def _scene(cell: Workcell, rng: np.random.Generator, still: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Reset from ``rng`` (and wait up to ``still`` s for the object to come to rest); the
+    overhead RGB and the object's mask."""
     _guarded(cell.reset, rng)
+    if still:
+        _guarded(cell.settle, still)
     _check_on_table(cell)
     rgb, height = cell.render_rgb_height()
     return rgb, object_mask(height)
@@ -168,13 +176,28 @@ def push_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = F
 
 
 def poke_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = False) -> dict:
-    """Object at rest, image, a press with the fingertip probe at a point on the object."""
-    rgb, mask = _scene(cell, rng)
+    """Object at rest, image, a press with the fingertip probe at a point on the object.
+
+    Points are drawn on the object's image region until one can be poked (``poke_pose``:
+    flat under the probe, the rest of the gripper clear); POKE_TRIES without one discard
+    the episode.
+    """
+    rgb, mask = _scene(cell, rng, still=POKE_STILL)  # a rolling object would slip from under the probe
+    height = cell.render_height()  # the frame _scene drew, kept: no second draw
     pose = cell.object_pose()
-    # Poke away from the silhouette's rim, where the seen height is that of a face.
+    # Draw where the seen surface is level (a bottle's cap, not its shoulder), away from the
+    # silhouette's rim; poke_pose then checks the contact surface itself.
+    kernel = np.ones((POKE_LEVEL, POKE_LEVEL), np.uint8)
+    level = mask & (cv2.dilate(height, kernel) - cv2.erode(height, kernel) <= POKE_FLAT)
     inner = mask & np.roll(mask, 2, 0) & np.roll(mask, -2, 0) & np.roll(mask, 2, 1) & np.roll(mask, -2, 1)
-    xy, _ = sample_on_mask(cell, inner if inner.any() else mask, rng)
-    outcome = _guarded(poke, cell, float(xy[0]), float(xy[1]))
+    region = next((r for r in (level & inner, inner, mask) if r.any()))
+    for xy, _ in samples_on_mask(cell, region, rng, POKE_TRIES):
+        spot = poke_pose(cell, float(xy[0]), float(xy[1]), height)
+        if spot is not None:
+            break
+    else:
+        raise Discard("no spot to poke")
+    outcome = _guarded(poke, cell, float(xy[0]), float(xy[1]), spot)
     _check_on_table(cell)
     row = _common(cell, pose) | {
         S.IMAGE: cell.camera.crop(rgb, xy, S.POKE_WINDOW, S.IMAGE_SIZE),

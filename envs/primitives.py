@@ -30,13 +30,20 @@ LIFT_SUCCESS = 0.05  # m, the object's rise that counts as lifted
 CLOSED_FULLY = 0.004  # m, a pad gap below this means the fingers met: nothing held
 PUSH_SPEED = 0.25  # m/s, tcp speed along a push
 SETTLE = 0.3  # s, time for the object to come to rest after a push
-POKE_START = 0.002  # m, the probe starts its press this far above the seen surface
-POKE_TRAVEL = 0.008  # m, commanded travel of the probe over the press
-POKE_SPEED = 0.016  # m/s, constant press speed
-POKE_TICK_STEPS = 5  # physics steps per force sample: 10 ms, so T = 50 samples
+POKE_START = 0.0015  # m, the probe starts its press this far above the surface below it
+POKE_DEPTH = 0.002  # m, commanded travel past that surface: less than the 3 mm by which the
+# probe's tip leads the finger box, so the box never touches what the probe presses
+POKE_TRAVEL = POKE_START + POKE_DEPTH  # m, commanded travel of the probe over the press
+POKE_SAMPLES = 50  # force samples of a press, at constant speed
+POKE_TICK_STEPS = 5  # physics steps per force sample: 10 ms at the 2 ms step
 POKE_FORCE_LIMIT = 15.0  # N, the press stops descending at this force
-POKE_CONTACT = 0.1  # N, force above which a sample counts as in contact
-POKE_SAMPLES = int(round(POKE_TRAVEL / POKE_SPEED / (POKE_TICK_STEPS * 0.002)))
+POKE_CONTACT = 0.05  # N, force above which a sample counts as in contact
+POKE_FLAT = 0.0015  # m, largest height difference under the probe's disk: a spot flatter than this
+POKE_MARGIN = 0.0005  # m, least gap between any other part of the gripper and the surface below
+# it at the bottom of the press
+POKE_YAWS = 16  # hand orientations tried for a poke
+POKE_DILATE = 2  # px, how far the height map is widened before the gripper's footprint is checked
+POKE_LEVEL_STEP = 0.005  # m, heights at which the columns above the gripper's footprint are looked at
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,7 +70,7 @@ class PokeOutcome:
     depth: np.ndarray  # (T,) mm, commanded probe travel below the seen surface
     response: tuple[float, float]  # (slope N/mm, intercept N) of force against depth in contact
     contact: bool  # whether at least 3 samples were in contact
-    surface_z: float  # m, the surface height the camera saw under the poke point
+    surface_z: float  # m, the contact surface's height under the probe where the press began
 
 
 def yaw_of(quat: np.ndarray) -> float:
@@ -72,13 +79,18 @@ def yaw_of(quat: np.ndarray) -> float:
 
 
 def _descend_to(cell: Workcell, x: float, y: float, z: float, yaw: float, duration: float,
-                site: str = "tcp") -> np.ndarray:
-    """Place the arm above (x, y) at APPROACH_Z and move ``site`` straight down to z."""
+                site: str = "tcp", straight: bool = False) -> np.ndarray:
+    """Place the arm above (x, y) at APPROACH_Z and move ``site`` down to z: between the two
+    end postures in joint space, or on a vertical line in the table frame when ``straight``
+    (the gripper then sweeps only the column above its footprint)."""
     top = np.array([x, y, APPROACH_Z + (0 if site == "tcp" else -TCP_TO_TIP)])
     flip = site == "tcp"  # the tcp is symmetric between the fingers; the probe is not
     q_top = cell.solve_ik(top, yaw, site=site, flip=flip)
     cell.set_arm(q_top)
-    path = np.array([q_top, cell.solve_ik([x, y, z], yaw, seed=q_top, site=site, flip=flip)])
+    if straight:
+        path = cell.line_waypoints(top, np.array([x, y, z]), yaw, q_top, site=site, flip=flip)
+    else:
+        path = np.array([q_top, cell.solve_ik([x, y, z], yaw, seed=q_top, site=site, flip=flip)])
     cell.follow(path, duration)
     cell.run(0.06)  # let the servos catch up with the last target (~1 mm)
     return path[-1]
@@ -154,47 +166,136 @@ def fit_response(force: np.ndarray, depth: np.ndarray) -> tuple[tuple[float, flo
     return (float(slope), float(intercept)), True
 
 
-def _free_yaw(cell: Workcell, height: np.ndarray, x: float, y: float) -> float:
-    """A yaw that puts the other (right) finger over bare table while the left fingertip
-    pokes (x, y): of 16 directions, the one whose finger footprint is lowest."""
-    span = 2 * FINGER_OPEN + 0.008  # m, from the left fingertip to the right one, open
-    best, best_h = 0.0, np.inf
-    for yaw in np.arange(16) * (np.pi / 8):
-        axis = np.array([np.cos(yaw), np.sin(yaw)])
-        spots = np.array([x, y]) - axis * span + np.outer([-0.012, 0, 0.012], [-axis[1], axis[0]])
-        uv = np.clip(cell.camera.table_to_pixel(spots).astype(int), 0, cell.image_size - 1)
-        h = float(height[uv[:, 1], uv[:, 0]].max())
-        if h < best_h - 1e-4:
-            best, best_h = float(yaw), h
+@dataclasses.dataclass(frozen=True)
+class PokePose:
+    yaw: float  # rad, hand orientation (as for top_down_rotation)
+    surface_z: float  # m, the highest contact surface under the probe's disk
+    clearance: float  # m, the least gap between the rest of the gripper and what lies below it
+
+
+def _footprints(cell: Workcell) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """The gripper's parts as seen from below with the probe's centre at the origin, in the hand
+    frame (x along the fingers' width, y along the closing axis): (centre (2,) m, half sizes
+    (2,) m, height of the part's lowest face above the probe tip m), read from the model:
+    the left finger box, the right finger box (fingers open), the palm."""
+    m = cell.model
+    probe = m.geom("probe").id
+    tip = m.geom_pos[probe][2] + m.geom_size[probe][0]  # probe tip below the finger body's origin
+    out = []
+    for name, side in (("finger_l", 1.0), ("finger_r", -1.0)):
+        g = m.geom(name).id
+        centre_y = side * (FINGER_OPEN + abs(m.geom_pos[g][1])) - (FINGER_OPEN + m.geom_pos[probe][1])
+        out.append((np.array([0.0, centre_y]), m.geom_size[g][:2].copy(),
+                    float(tip - (m.geom_pos[g][2] + m.geom_size[g][2]))))
+    palm = m.geom("palm").id
+    finger_origin = m.body_pos[m.body("finger_l").id][2]  # the finger bodies hang this far below the hand
+    out.append((np.array([0.0, -(FINGER_OPEN + m.geom_pos[probe][1])]), m.geom_size[palm][:2].copy(),
+                float(finger_origin + tip - (m.geom_pos[palm][2] + m.geom_size[palm][2]))))
+    return out
+
+
+def _grid(half: np.ndarray, spacing: float) -> np.ndarray:
+    """(N, 2) points covering the rectangle of half sizes ``half`` (m), ``spacing`` m apart or less."""
+    n = np.maximum(2, np.ceil(2 * half / spacing).astype(int) + 1)
+    gx, gy = np.meshgrid(np.linspace(-half[0], half[0], n[0]), np.linspace(-half[1], half[1], n[1]))
+    return np.c_[gx.ravel(), gy.ravel()]
+
+
+def _highest_below(cell: Workcell, high: np.ndarray, pts: np.ndarray, z: float, top: float) -> float:
+    """The highest surface (m) the camera's height map ``high`` shows in the columns above the
+    table points ``pts`` (N, 2) at or above height z, or the height at z if none is higher.
+
+    The camera looks down from a point, so what stands at height h above a point appears
+    at that point's pixel for height h, not for the table: each height from z up to
+    ``top`` is looked up where it would appear, POKE_LEVEL_STEP m apart.
+    """
+    size = high.shape[0]
+    found = -np.inf
+    for level in np.arange(z, max(z, top) + POKE_LEVEL_STEP, POKE_LEVEL_STEP):
+        uv = np.clip(cell.camera.table_to_pixel(pts, z=level).astype(int), 0, size - 1)
+        seen = high[uv[:, 1], uv[:, 0]]
+        if level == z:
+            found = float(seen.max())
+        elif (seen >= level).any():
+            found = max(found, float(seen[seen >= level].max()))
+    return found
+
+
+def poke_pose(cell: Workcell, x: float, y: float, height: np.ndarray | None = None) -> PokePose | None:
+    """Where and how a press at (x, y) m can start, or None if it cannot measure the surface there.
+
+    The contact surface (``surface_heights``: the convex parts that touch, not the visual
+    mesh) must be level within POKE_FLAT, and one of the object's convex parts, wherever
+    the press can reach under the probe's disk. And some of POKE_YAWS hand
+    orientations must keep every other part of the gripper POKE_MARGIN above what the
+    overhead camera's ``height`` map (rendered if not given) shows under it, down to the
+    bottom of the press: the right finger over lower ground, the finger box clear of a
+    rim, the palm clear of a tall object. The map is dilated by POKE_DILATE px so that a
+    thin wall between two samples, or a convex part a little outside the visual mesh,
+    still counts.
+    """
+    import cv2
+
+    r = cell.model.geom_size[cell.model.geom("probe").id][0]
+    ring = np.r_[[[0.0, 0.0]], r * np.c_[np.cos(np.arange(6) * np.pi / 3), np.sin(np.arange(6) * np.pi / 3)]]
+    under, parts = cell.surface_heights(np.array([x, y]) + ring)
+    surface = float(under.max())
+    # What lies deeper than the press reaches is never touched (the edge of a bottle's cap);
+    # what it reaches must be level, include the point itself, and be one convex part: where
+    # two overlap, the probe would meet both and read twice the material's stiffness.
+    reached = under >= surface - POKE_DEPTH - POKE_MARGIN
+    touched = parts[reached]
+    if not reached[0] or under[reached].min() < surface - POKE_FLAT or len(set(touched)) > 1 \
+            or touched[0] not in cell.object_geoms:
+        return None
+    bottom = surface - POKE_DEPTH  # the probe tip's height at the end of the press
+    if height is None:
+        height = cell.render_height()
+    k = 2 * POKE_DILATE + 1
+    high = cv2.dilate(height, np.ones((k, k), np.uint8))
+    top = float(high.max())
+    spacing = cell.camera.metres_per_pixel
+    parts = [(centre, _grid(half, spacing), bottom + above) for centre, half, above in _footprints(cell)]
+    best = None
+    for yaw in np.arange(POKE_YAWS) * (2 * np.pi / POKE_YAWS):
+        c, s = np.cos(yaw), np.sin(yaw)
+        hand = np.array([[-s, c], [c, s]])  # rows: the hand's x and y axes in the table frame
+        gap = min(lowest - _highest_below(cell, high, np.array([x, y]) + (centre + grid) @ hand, lowest, top)
+                  for centre, grid, lowest in parts)
+        if gap >= POKE_MARGIN and (best is None or gap > best.clearance + 1e-4):
+            best = PokePose(yaw=float(yaw), surface_z=surface, clearance=gap)
     return best
 
 
-def poke(cell: Workcell, x: float, y: float) -> PokeOutcome:
+def poke(cell: Workcell, x: float, y: float, pose: PokePose | None = None) -> PokeOutcome:
     """Press the left fingertip (the probe) down into the object at (x, y) m at constant speed.
 
-    The gripper is open and turned so the right finger is over bare table. The press starts
-    POKE_START above the surface the overhead depth sees at (x, y), is commanded
-    POKE_TRAVEL down at POKE_SPEED, and stops descending once the probe reads
+    ``pose`` is ``poke_pose(cell, x, y)`` (found here when not given; ValueError if the spot
+    cannot be poked). The gripper is open and turned as the pose says. The press starts
+    POKE_START above the contact surface under the probe, is commanded POKE_TRAVEL down over
+    POKE_SAMPLES force samples, and stops descending once the probe reads
     POKE_FORCE_LIMIT, holding while the trace completes.
     """
-    height = cell.render_height()
-    uv = np.clip(cell.camera.table_to_pixel([[x, y]])[0].astype(int), 0, cell.image_size - 1)
-    surface_z = float(height[uv[1], uv[0]])
-    yaw = _free_yaw(cell, height, x, y)
+    if pose is None:
+        pose = poke_pose(cell, x, y)
+        if pose is None:
+            raise ValueError(f"({x:.3f}, {y:.3f}) m is no spot to poke: not flat under the probe, "
+                             "or no hand orientation keeps the rest of the gripper clear")
+    dt = cell.model.opt.timestep
     cell.gripper(FINGER_OPEN, duration=0.0)
-    start = surface_z + POKE_START
-    q = _descend_to(cell, x, y, start, yaw, duration=0.3, site="probe_tip")
-    bottom = cell.solve_ik([x, y, start - POKE_TRAVEL], yaw, seed=q, site="probe_tip", flip=False)
+    start = pose.surface_z + POKE_START
+    q = _descend_to(cell, x, y, start, pose.yaw, duration=0.3, site="probe_tip", straight=True)
+    bottom = cell.solve_ik([x, y, start - POKE_TRAVEL], pose.yaw, seed=q, site="probe_tip", flip=False)
     force: list[float] = []
     depth: list[float] = []
-    dz = POKE_SPEED * POKE_TICK_STEPS * cell.model.opt.timestep
+    dz = POKE_TRAVEL / POKE_SAMPLES
 
     def sample() -> bool:
         force.append(cell.touch()["probe"])
         depth.append((len(force) * dz - POKE_START) * 1000.0)
         return force[-1] >= POKE_FORCE_LIMIT
 
-    stopped = cell.follow(np.array([q, bottom]), POKE_SAMPLES * POKE_TICK_STEPS * cell.model.opt.timestep,
+    stopped = cell.follow(np.array([q, bottom]), POKE_SAMPLES * POKE_TICK_STEPS * dt,
                           on_tick=sample, linear=True, tick_steps=POKE_TICK_STEPS)
     if stopped:  # hold the reached target; the commanded depth stays where it stopped
         held = depth[-1]
@@ -205,4 +306,5 @@ def poke(cell: Workcell, x: float, y: float) -> PokeOutcome:
     force_a, depth_a = np.array(force, dtype=np.float32), np.array(depth, dtype=np.float32)
     response, contact = fit_response(force_a, depth_a)
     cell.set_arm(HOME_Q, open_gripper=True)
-    return PokeOutcome(force=force_a, depth=depth_a, response=response, contact=contact, surface_z=surface_z)
+    return PokeOutcome(force=force_a, depth=depth_a, response=response, contact=contact,
+                       surface_z=pose.surface_z)

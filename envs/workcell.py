@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 
 from assets.index import ObjectEntry
+from assets.materials import probe_stiffness
 from envs.camera import Camera
 from envs.render import OffscreenRenderer
 
@@ -44,6 +45,10 @@ NOMINAL_Q = np.array([0.397, -1.117, -0.538, 1.805, 0.278, 0.958, 1.313])
 # The arm folded back over its pedestal, outside the camera's view of the table.
 HOME_Q = np.array([-1.5, -0.8, 0.0, 1.8, 0.0, 0.6, 0.0])
 OBJECT_REGION = 0.15  # m: objects are dropped with their centre in [-0.15, 0.15]^2
+RAY_TOP = 0.5  # m, height from which surface_heights casts its rays
+RAY_GROUPS = np.array([1, 0, 0, 1, 0, 0], np.uint8)  # the table (group 0) and object parts (3)
+PROBE_IMPEDANCE = 0.95  # MuJoCo impedance of the probe-object contact, the same at every depth,
+# so the force grows linearly with the probe's depth into the object
 
 _GL_LOGGED = False
 
@@ -105,12 +110,40 @@ def build_model(obj: ObjectEntry | None) -> mujoco.MjModel:
                       contype=0, conaffinity=0, group=2, rgba=mat["rgba"], density=0)
         for i, part in enumerate(obj.parts):
             spec.add_mesh(name=f"object_part{i}", file=str(part))
+            # Group 3 is not drawn; an opaque rgba lets mj_ray see the part (rays skip alpha 0).
             body.add_geom(name=f"object_part{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"object_part{i}",
-                          group=3, rgba=[0, 0, 0, 0], density=0, condim=6,
+                          group=3, rgba=[0.5, 0.5, 0.5, 1], density=0, condim=6,
                           # rolling friction: without it near-round objects never come to rest
                           friction=[mat["friction"], 0.01, 0.002], solref=mat["solref"],
                           solimp=list(mat["solimp"]) + [0.5, 2.0])
-    return spec.compile()
+            spec.add_pair(name=f"probe_part{i}", geomname1="probe", geomname2=f"object_part{i}", condim=3)
+    model = spec.compile()
+    if obj is not None:
+        _set_probe_pairs(model, probe_stiffness(obj.material))
+    return model
+
+
+def _set_probe_pairs(m: mujoco.MjModel, stiffness: float) -> None:
+    """Give every probe-object pair the contact stiffness ``stiffness`` N/mm, whatever the object's mass.
+
+    MuJoCo's soft contact is defined in acceleration: at a constant impedance d, a timeconst
+    tc gives a normal force of depth / ((1 - d) tc^2 A) where A, the contact's inverse
+    effective mass, is approximated by the two bodies' ``body_invweight0``. Solving for tc
+    makes the probe's spring the material's, not the object's mass. Friction and condim are
+    what MuJoCo's own mixing would give the pair (element-wise maximum).
+    """
+    probe = m.geom("probe").id
+    inv_mass = m.body_invweight0[m.geom_bodyid[probe], 0] + m.body_invweight0[m.body("object").id, 0]
+    timeconst = float(np.sqrt(1.0 / ((1 - PROBE_IMPEDANCE) * stiffness * 1000.0 * inv_mass)))
+    if timeconst < 2 * m.opt.timestep:  # MuJoCo would clamp it and the contact would read softer
+        raise ValueError(f"probe stiffness {stiffness} N/mm needs a contact timeconst of {timeconst * 1000:.2f} ms "
+                         f"for this object, below twice the {m.opt.timestep * 1000:.0f} ms timestep")
+    for p in range(m.npair):
+        part = m.pair_geom2[p]
+        fr = np.maximum(m.geom_friction[probe], m.geom_friction[part])
+        m.pair_friction[p] = [fr[0], fr[0], fr[1], fr[2], fr[2]]
+        m.pair_solref[p] = [timeconst, 1.0]
+        m.pair_solimp[p] = [PROBE_IMPEDANCE, PROBE_IMPEDANCE, 0.001, 0.5, 2.0]
 
 
 class Workcell:
@@ -170,6 +203,22 @@ class Workcell:
         self.run(settle)
         return pose
 
+    def settle(self, limit: float, speed: float = 0.005, spin: float = 0.05, chunk: float = 0.02) -> float:
+        """Let the object come to rest: run ``chunk`` s at a time, at most ``limit`` s, until
+        it moves slower than ``speed`` m/s and turns slower than ``spin`` rad/s. Returns the
+        time run, s."""
+        if self.obj is None:
+            return 0.0
+        dof = self.model.jnt_dofadr[self.model.joint("object").id]
+        waited = 0.0
+        while waited < limit - 1e-9:
+            v = self.data.qvel[dof:dof + 6]
+            if np.linalg.norm(v[:3]) < speed and np.linalg.norm(v[3:]) < spin:
+                break
+            self.run(chunk)
+            waited += chunk
+        return waited
+
     def set_arm(self, q: np.ndarray, open_gripper: bool | None = None) -> None:
         """Place the arm at joint angles ``q`` (rad) at rest, with the servos holding it there."""
         d = self.data
@@ -191,6 +240,21 @@ class Workcell:
         """Current top of the object above the table, m, from its contact geoms' AABBs."""
         d = self.data
         return float(max(d.geom_xpos[g][2] + self.model.geom_rbound[g] for g in self.object_geoms))
+
+    def surface_heights(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Height (N,) m of the first contact surface (object parts or table) straight below
+        each table point of ``xy`` (N, 2), and the geom (N,) int it belongs to (-1: none):
+        what a range sensor on the wrist would measure. The camera's depth sees the visual
+        mesh; this sees the convex parts that touch."""
+        m, d = self.model, self.data
+        heights, geoms = np.full(len(xy), -np.inf), np.full(len(xy), -1)
+        gid = np.zeros(1, np.int32)
+        down = np.array([0.0, 0.0, -1.0])
+        for i, (x, y) in enumerate(np.asarray(xy, dtype=float)):
+            dist = mujoco.mj_ray(m, d, np.array([x, y, RAY_TOP]), down, RAY_GROUPS, 1, -1, gid)
+            if dist >= 0:
+                heights[i], geoms[i] = RAY_TOP - dist, gid[0]
+        return heights, geoms
 
     def finger_opening(self) -> float:
         """Distance between the finger pads, m."""
@@ -321,12 +385,12 @@ class Workcell:
         return q, err
 
     def line_waypoints(self, start: np.ndarray, end: np.ndarray, yaw: float, seed: np.ndarray,
-                       spacing: float = 0.02) -> np.ndarray:
-        """Joint waypoints (K, 7) moving the tcp on a straight line, ``spacing`` m apart."""
+                       spacing: float = 0.02, site: str = "tcp", flip: bool = True) -> np.ndarray:
+        """Joint waypoints (K, 7) moving ``site`` on a straight line, ``spacing`` m apart."""
         n = max(1, int(np.ceil(np.linalg.norm(np.asarray(end) - start) / spacing)))
         qs, q = [], seed
         for s in np.linspace(0, 1, n + 1):
-            q = self.solve_ik(np.asarray(start) + s * (np.asarray(end) - start), yaw, seed=q)
+            q = self.solve_ik(np.asarray(start) + s * (np.asarray(end) - start), yaw, seed=q, site=site, flip=flip)
             qs.append(q)
         return np.array(qs)
 

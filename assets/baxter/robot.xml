@@ -10,7 +10,9 @@
     <!-- solmix 100: a finger's contact takes the finger's stiff solref whatever the object's
          material, so a light soft object resists the 20 N squeeze (MuJoCo's soft contacts
          scale with the bodies' masses: at 20 g a foam object let the fingers pass through).
-         The probe keeps solmix 1, so a poke still feels the object's material. -->
+         The probe's contact with an object is an explicit pair that envs/workcell.py sets
+         from the object's material; its own stiff solref is for the table, so a press on
+         the bare table measures the arm's own give (the rigid limit of a poke). -->
     <default class="finger">
       <joint type="slide" range="0 0.045" damping="5" armature="0.01" limited="true"/>
       <geom type="box" friction="1.5 0.02 0.001" condim="4" solref="0.004 1" solmix="100" rgba="0.2 0.2 0.22 1" density="0"/>
@@ -60,8 +62,8 @@
                         <inertial pos="0 0.004 0.035" mass="0.05" diaginertia="2e-5 2e-5 5e-6"/>
                         <joint name="finger_l" axis="0 1 0"/>
                         <geom name="finger_l" size="0.01 0.004 0.035" pos="0 0.004 0.035"/>
-                        <!-- a soft skin on the probe, as on the real robot's tactile finger -->
-                        <geom name="probe" type="sphere" size="0.005" pos="0 0.004 0.068" solref="0.02 1" solmix="1"/>
+                        <!-- the tactile probe; its contact with an object is the pair set in envs/workcell.py -->
+                        <geom name="probe" type="sphere" size="0.005" pos="0 0.004 0.068"/>
                         <site name="pad_l" size="0.011 0.002 0.037" pos="0 0 0.035"/>
                         <site name="probe" type="sphere" size="0.0065" pos="0 0.004 0.068"/>
                         <site name="probe_tip" type="sphere" size="0.002" pos="0 0.004 0.073" group="4"/>

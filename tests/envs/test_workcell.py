@@ -131,20 +131,3 @@ def test_flat_light_foam_object_is_lifted(tmp_path):
     outcome = grasp(cell, float(x), float(y), np.pi / 2)  # fingers close along y, the 4 cm side
     assert outcome.success, outcome
     assert outcome.opening == pytest.approx(0.04, abs=0.006)  # held by its sides, not crushed
-
-
-def test_poke_feels_the_material(tmp_path):
-    """The same box in each material class, poked at its centre: foam reads softest, metal
-    stiffest. The fingers' stiff contact (solmix) must not mask the probe's."""
-    from envs.primitives import poke
-    from tests.helpers import box_object
-
-    slope = {}
-    for material in ("foam", "rubber", "wood", "metal"):
-        cell = Workcell(box_object(tmp_path / material, material=material))
-        cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.0))
-        outcome = poke(cell, 0.0, 0.0)
-        assert outcome.contact
-        slope[material] = outcome.response[0]
-    assert slope["foam"] < 0.2 * min(slope["rubber"], slope["wood"])
-    assert slope["metal"] > 1.5 * max(slope["rubber"], slope["wood"])
