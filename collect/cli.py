@@ -75,6 +75,9 @@ class CollectConfig:
         for k in ("workers", "overwrite"):
             d.pop(k)
         d["objects"] = str(Path(self.objects).resolve()) if self.objects else "shipped"
+        from collect.schema import FORMAT_VERSION
+
+        d["format_version"] = FORMAT_VERSION  # shards of another version are never resumed into
         if self.model is not None:  # the weights decide the data, wherever the file lies
             import hashlib
 

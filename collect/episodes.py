@@ -22,7 +22,9 @@ MASK_HEIGHT = 0.003  # m: a pixel seen higher than this above the table is the o
 TABLE_HALF = 0.45  # m, half the table's side
 PUSH_GAP = 0.02  # m, free space between the fingers and the object's silhouette at the start
 PUSH_LENGTH = (0.03, 0.10)  # m, how far past the silhouette's edge a push continues
-PUSH_HEIGHT = (0.005, 0.03)  # m, z_push_height: the fingers' lowest point above the table
+PUSH_HEIGHT = (0.003, 0.03)  # m, z_push_height: the fingers' lowest point above the table
+PUSH_TOP = 0.6  # z_push_height stays below this fraction of the object's seen height, so the
+# fingers meet the object instead of passing over a flat one
 PUSH_REACH = 0.22  # m, start and end of a push stay inside [-0.22, 0.22]^2
 PUSH_MISS = 1.3  # lateral offsets up to 1.3 x the half-width: some pushes miss, as in the real data
 POKE_TRIES = 32  # points drawn on the object before a poke episode is given up
@@ -96,7 +98,8 @@ def _scene(cell: Workcell, rng: np.random.Generator, still: float = 0.0) -> tupl
 
 
 def _common(cell: Workcell, pose: np.ndarray) -> dict:
-    return {S.OBJECT_ID: cell.obj.object_id, S.OBJECT_POSE: pose.astype(np.float32)}
+    return {S.OBJECT_ID: cell.obj.object_id, S.OBJECT_POSE: pose.astype(np.float32),
+            S.MATERIAL: cell.obj.material["name"], S.OBJECT_EXTENT: np.float32(cell.obj.extent)}
 
 
 def grasp_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = False, choose=None) -> dict:
@@ -128,15 +131,18 @@ def grasp_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = 
     return row
 
 
-def sample_push(cell: Workcell, mask: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float]:
-    """A push toward the object seen in ``mask``: (start xy, final xy, height z), m.
+def sample_push(cell: Workcell, height: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float]:
+    """A push toward the object seen in the overhead ``height`` map: (start xy, final xy, height z), m.
 
     The direction is uniform; the start lies PUSH_GAP behind the silhouette's back edge,
     offset sideways by up to PUSH_MISS half-widths (so some pushes miss); the push goes on
-    PUSH_LENGTH past the silhouette's near edge. Directions that would leave the reach are
-    redrawn.
+    PUSH_LENGTH past the silhouette's near edge, with the fingers' lowest point between
+    PUSH_HEIGHT[0] and PUSH_TOP of the object's seen height (at most PUSH_HEIGHT[1]).
+    Directions that would leave the reach are redrawn.
     """
+    mask = object_mask(height)
     pts = mask_points(cell, mask)
+    z_top = max(PUSH_HEIGHT[0], min(PUSH_HEIGHT[1], PUSH_TOP * float(height[mask].max())))
     centre = pts.mean(axis=0)
     for _ in range(20):
         phi = rng.uniform(0, 2 * np.pi)
@@ -149,19 +155,33 @@ def sample_push(cell: Workcell, mask: np.ndarray, rng: np.random.Generator) -> t
         start = centre - u * (back + PUSH_GAP) + n * offset
         final = start + u * (PUSH_GAP + rng.uniform(*PUSH_LENGTH))
         if np.all(np.abs(start) <= PUSH_REACH) and np.all(np.abs(final) <= PUSH_REACH):
-            return start, final, float(rng.uniform(*PUSH_HEIGHT))
+            return start, final, float(rng.uniform(PUSH_HEIGHT[0], z_top))
     raise Discard("no push within reach")
 
 
+def push_window_center(cell: Workcell, height_begin: np.ndarray, height_end: np.ndarray) -> np.ndarray:
+    """Table xy (m) of the push window's centre: halfway between the object's silhouette
+    centroids before and after, so that both images show the object wherever the push
+    leaves it (the silhouette before alone when the object is not seen after)."""
+    centre = mask_points(cell, object_mask(height_begin)).mean(axis=0)
+    end = object_mask(height_end)
+    return centre if not end.any() else 0.5 * (centre + mask_points(cell, end).mean(axis=0))
+
+
 def push_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = False) -> dict:
-    """Object at rest, image, a sampled contact push, image again once the object settled."""
-    rgb, mask = _scene(cell, rng)
+    """Object at rest, image, a sampled push, image again once the object settled.
+
+    Whether the push moved the object is stored (``contact``); a push that missed keeps its
+    row, and ``train-mtl`` leaves it out of the push loss unless asked to keep it.
+    """
+    rgb, _ = _scene(cell, rng)
+    height = cell.render_height()  # the frame _scene drew
     before = cell.object_pose()
-    centre = mask_points(cell, mask).mean(axis=0)
-    start, final, z = sample_push(cell, mask, rng)
+    start, final, z = sample_push(cell, height, rng)
     outcome = _guarded(push, cell, float(start[0]), float(start[1]), float(final[0]), float(final[1]), z)
     _check_on_table(cell)
-    rgb_end = cell.render_rgb()
+    rgb_end, height_end = cell.render_rgb_height()
+    centre = push_window_center(cell, height, height_end)
     row = _common(cell, before) | {
         S.IMAGE_BEGIN: cell.camera.crop(rgb, centre, S.PUSH_WINDOW, S.IMAGE_SIZE),
         S.IMAGE_END: cell.camera.crop(rgb_end, centre, S.PUSH_WINDOW, S.IMAGE_SIZE),
@@ -190,7 +210,7 @@ def poke_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = F
     kernel = np.ones((POKE_LEVEL, POKE_LEVEL), np.uint8)
     level = mask & (cv2.dilate(height, kernel) - cv2.erode(height, kernel) <= POKE_FLAT)
     inner = mask & np.roll(mask, 2, 0) & np.roll(mask, -2, 0) & np.roll(mask, 2, 1) & np.roll(mask, -2, 1)
-    region = next((r for r in (level & inner, inner, mask) if r.any()))
+    region = next(r for r in (level & inner, inner, mask) if r.any())
     for xy, _ in samples_on_mask(cell, region, rng, POKE_TRIES):
         spot = poke_pose(cell, float(xy[0]), float(xy[1]), height)
         if spot is not None:

@@ -220,7 +220,7 @@ def eval_push(cfg, net, norm, device, out: Path, bar) -> tuple[dict, list[dict]]
     import torch
 
     from collect import schema as S
-    from collect.episodes import PUSH_REACH, Discard, mask_points, object_mask, sample_push
+    from collect.episodes import PUSH_REACH, Discard, push_window_center, sample_push
     from envs.primitives import push, yaw_of
     from envs.workcell import IKError, PhysicsError
     from learn.model import to_tensor
@@ -236,10 +236,8 @@ def eval_push(cfg, net, norm, device, out: Path, bar) -> tuple[dict, list[dict]]
             cell, rng = eps.get(i)
             cell.reset(rng)
             rgb0, height = cell.render_rgb_height()
-            mask = object_mask(height)
             try:
-                centre = mask_points(cell, mask).mean(axis=0)
-                candidate = sample_push(cell, mask, goal_rng)
+                candidate = sample_push(cell, height, goal_rng)
                 if push(cell, *candidate[0], *candidate[1], candidate[2]).contact:
                     true = candidate
                     break
@@ -250,7 +248,8 @@ def eval_push(cfg, net, norm, device, out: Path, bar) -> tuple[dict, list[dict]]
             bar.update(1)
             continue
         goal_pose = cell.object_pose()
-        goal_rgb = cell.render_rgb()
+        goal_rgb, goal_height = cell.render_rgb_height()
+        centre = push_window_center(cell, height, goal_height)  # as in collection: both images decide
         for policy in policies:
             cell, rng = eps.get(i)
             cell.reset(rng)
@@ -265,7 +264,7 @@ def eval_push(cfg, net, norm, device, out: Path, bar) -> tuple[dict, list[dict]]
                 a[4] = float(np.clip(a[4], 0.003, 0.05))
                 action = a
             elif policy == "random":
-                s, f, z = sample_push(cell, mask, prng)
+                s, f, z = sample_push(cell, height, prng)
                 action = np.array([*s, *f, z])
             elif policy == "true action":
                 action = np.array([*true[0], *true[1], true[2]])

@@ -35,15 +35,22 @@ def check_shard(f: h5py.File, path: Path, task: str) -> None:
     if S.ATTR_FORMAT_VERSION not in f.attrs or S.ATTR_TASK not in f.attrs:
         raise DatasetError(f"{path} is not a pushgrasp shard (no task/format_version attributes)")
     version = int(f.attrs[S.ATTR_FORMAT_VERSION])
-    if version != S.FORMAT_VERSION:
-        raise DatasetError(f"{path} has format_version {version}; this version of pushgrasp reads "
-                           f"{S.FORMAT_VERSION}. Re-collect it, or use the matching pushgrasp release")
+    if version not in S.READABLE_VERSIONS.get(task, (S.FORMAT_VERSION,)):
+        readable = " or ".join(map(str, S.READABLE_VERSIONS.get(task, (S.FORMAT_VERSION,))))
+        why = " (version 2 changed how pushes are aimed and framed and how a poke presses)" if version == 1 else ""
+        raise DatasetError(f"{path} has format_version {version}; this version of pushgrasp reads {task} "
+                           f"shards of version {readable}{why}. Re-collect it: 'collect --task {task} "
+                           f"--n N --out {path.parent} --overwrite' (with the --split and --seed it was "
+                           f"made with), or use the matching pushgrasp release")
     if f.attrs[S.ATTR_TASK] != task:
         raise DatasetError(f"{path} holds task {f.attrs[S.ATTR_TASK]!r}, expected {task!r}")
     if not f.attrs.get(S.ATTR_COMPLETE, False):
         raise DatasetError(f"{path} is not marked complete: it is a partial write; re-run collect")
     n = None
-    for key, (kind, shape) in (S.REQUIRED[task] | S.COMMON).items():
+    required = S.REQUIRED[task] | S.COMMON
+    if version == 1:  # grasp version 1: the same grasp fields, without the later common ones
+        required = {k: v for k, v in required.items() if k in S.REQUIRED_V1}
+    for key, (kind, shape) in required.items():
         if key not in f:
             raise DatasetError(f"{path} lacks the field {key!r}")
         ds = f[key]

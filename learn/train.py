@@ -63,6 +63,10 @@ class TrainConfig:
     """CPU threads for torch; 0 = torch's default."""
     augment: bool = False
     """Train on the eight exact symmetries of the top-down view (learn/augment.py); not in the paper."""
+    push_misses: bool = False
+    """Keep pushes that did not move the object (``contact`` 0) in the push loss and the push
+    test figures. Left out by default: their two images are the same, so their action cannot
+    be read from them."""
 
     def __post_init__(self):
         from learn.model import PRESETS
@@ -98,8 +102,44 @@ def _targets(task: str, d: dict) -> dict:
     if task == "push":
         c = d[S.WINDOW_CENTER]
         offset = np.c_[c, c, np.zeros(len(c))].astype(np.float32)
-        return {"begin": d[S.IMAGE_BEGIN], "end": d[S.IMAGE_END], "target": d[S.ACTION] - offset}
-    return {"images": d[S.IMAGE], "target": d[S.RESPONSE].astype(np.float32)}
+        return {"begin": d[S.IMAGE_BEGIN], "end": d[S.IMAGE_END], "target": d[S.ACTION] - offset,
+                "contact": d[S.CONTACT], "truth_pose_before": d[S.OBJECT_POSE], "truth_pose_after": d[S.POSE_AFTER],
+                "truth_centre": c, "truth_extent": d[S.OBJECT_EXTENT]}
+    return {"images": d[S.IMAGE], "target": d[S.RESPONSE].astype(np.float32), "contact": d[S.CONTACT],
+            "truth_material": d[S.MATERIAL]}
+
+
+TRUTH = "truth_"  # prefix of the simulator-truth columns that only the ceilings read
+
+
+def split_truth(arrays: dict) -> dict:
+    """Remove and return (without the prefix) the simulator-truth columns of a task's arrays."""
+    return {k[len(TRUTH):]: arrays.pop(k) for k in [k for k in arrays if k.startswith(TRUTH)]}
+
+
+def ceilings(train: dict, test: dict, truth_train: dict, truth_test: dict, norm: dict) -> dict:
+    """The privileged predictors' test figures (learn/ceilings.py) for the push and poke tasks
+    that have test data."""
+    from learn.ceilings import poke_ceiling, push_ceiling
+
+    out = {}
+    if "push" in test:
+        out |= push_ceiling(truth_train["push"], train["push"]["target"], truth_test["push"],
+                            test["push"]["target"], norm["push"])
+    if "poke" in test:
+        out |= poke_ceiling(truth_train["poke"]["material"], train["poke"]["target"],
+                            truth_test["poke"]["material"], test["poke"]["target"], norm["poke"])
+    return out
+
+
+def _measured(task: str, arrays: dict, push_misses: bool) -> dict:
+    """The rows whose target was measured: pokes that touched, pushes that moved the object
+    (all pushes with ``push_misses``). The ``contact`` column is dropped."""
+    contact = arrays.pop("contact", None)
+    if contact is None or (task == "push" and push_misses):
+        return arrays
+    keep = contact > 0
+    return {k: v[keep] for k, v in arrays.items()}
 
 
 def load_training_data(cfg: TrainConfig) -> tuple[dict, dict]:
@@ -120,9 +160,9 @@ def load_training_data(cfg: TrainConfig) -> tuple[dict, dict]:
             raise DatasetError(f"--n-{task} {n} asks for more {task} examples than the data hold: "
                                f"{available} in {', '.join(cfg.data)}")
         pick = np.random.default_rng([FOLD_SALT, cfg.fold, TASK_IDS[task]]).permutation(available)[:n]
-        train[task] = {k: v[pick] for k, v in full.items()}
+        train[task] = _measured(task, {k: v[pick] for k, v in full.items()}, cfg.push_misses)
         if shard_paths(list(cfg.data), task, "test"):
-            test[task] = _targets(task, load_task(list(cfg.data), task, "test"))
+            test[task] = _measured(task, _targets(task, load_task(list(cfg.data), task, "test")), cfg.push_misses)
         else:
             log.warning("no %s test-split shards in %s: %s is trained but not evaluated", task, cfg.data, task)
     return train, test
@@ -199,7 +239,8 @@ def roc_auc(score: np.ndarray, label: np.ndarray) -> float:
 
 
 def evaluate(net, test: dict, norm: dict, device) -> dict:
-    """Test-split metrics: grasp_error (and grasp_auc), push_mse, push_mse_m, poke_mse (active tasks)."""
+    """Test-split metrics: grasp_error (and grasp_auc), push_mse (normalised) and push_mse_m (m²),
+    poke_mse (normalised), poke_mse_slope ((N/mm)²) and poke_mse_intercept (N²), for the active tasks."""
     import torch
 
     from learn.model import to_tensor
@@ -232,8 +273,11 @@ def evaluate(net, test: dict, norm: dict, device) -> dict:
             pred = np.concatenate(preds)
             target_n = (t["target"] - mean) / std
             out[f"{task}_mse"] = float(((pred - target_n) ** 2).mean())
+            err = (pred * std + mean - t["target"]) ** 2  # in the target's own units
             if task == "push":
-                out["push_mse_m"] = float(((pred * std + mean - t["target"]) ** 2).mean())
+                out["push_mse_m"] = float(err.mean())
+            else:
+                out["poke_mse_slope"], out["poke_mse_intercept"] = float(err[:, 0].mean()), float(err[:, 1].mean())
     net.train()
     return out
 
@@ -252,7 +296,10 @@ def run(cfg: TrainConfig) -> dict:
     device = torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
                           ("cpu" if cfg.device == "auto" else cfg.device))
     train, test = load_training_data(cfg)
+    truth_train = {t: split_truth(a) for t, a in train.items()}
+    truth_test = {t: split_truth(a) for t, a in test.items()}
     norm = normalisation(train, cfg.augment)
+    ceiling = ceilings(train, test, truth_train, truth_test, norm)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg) | {"resolved_device": str(device)}, indent=1))
@@ -278,7 +325,8 @@ def run(cfg: TrainConfig) -> dict:
     from tqdm import tqdm
 
     columns = ["iteration", "lr", "loss", "loss_grasp", "loss_push", "loss_poke",
-               "grasp_error", "grasp_auc", "push_mse", "push_mse_m", "poke_mse", "seconds"]
+               "grasp_error", "grasp_auc", "push_mse", "push_mse_m", "poke_mse", "poke_mse_slope",
+               "poke_mse_intercept", "seconds"]
     csv_file = open(out / "metrics.csv", "w", newline="")
     log_csv = csv.DictWriter(csv_file, fieldnames=columns)
     log_csv.writeheader()
@@ -319,7 +367,7 @@ def run(cfg: TrainConfig) -> dict:
     seconds = time.perf_counter() - start
     checkpoint.save(out / checkpoint.CHECKPOINT, net, norm,
                     extra={"counts": cfg.counts, "iters": cfg.iters, "seconds": seconds})
-    final = metrics | {"iterations": cfg.iters, "seconds": seconds,
+    final = metrics | ceiling | {"iterations": cfg.iters, "seconds": seconds,
                        "train_counts": {t: len(next(iter(a.values()))) for t, a in train.items()},
                        "test_counts": {t: len(next(iter(a.values()))) for t, a in test.items()}}
     tmp = out / ".metrics.json.tmp"
@@ -348,6 +396,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--warmup", type=int, default=0, help="iterations of linear lr warm-up (0: none)")
     p.add_argument("--augment", action="store_true",
                    help="train on the view's 8 exact symmetries (quarter turns, mirrors); not in the paper")
+    p.add_argument("--push-misses", action="store_true",
+                   help="keep pushes that did not move the object in the push loss and test figures "
+                        "(default: left out; their two images are the same)")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     from learn.data import DatasetError
@@ -356,12 +407,14 @@ def main(argv: list[str] | None = None) -> int:
         cfg = TrainConfig(data=tuple(a.data), out=a.out, n_grasp=a.n_grasp, n_push=a.n_push, n_poke=a.n_poke,
                           arch=a.arch, iters=a.iters, batch=a.batch, lr=a.lr, eval_every=a.eval_every,
                           device=a.device, seed=a.seed, fold=a.fold, threads=a.threads, lr_step=a.lr_step,
-                          augment=a.augment, warmup=a.warmup)
+                          augment=a.augment, warmup=a.warmup, push_misses=a.push_misses)
         m = run(cfg)
     except (ValueError, FileNotFoundError, DatasetError) as err:
         print(f"train-mtl: error: {err}", file=sys.stderr)
         return 2
-    shown = {k: round(v, 4) for k, v in m.items() if k in ("grasp_error", "push_mse", "push_mse_m", "poke_mse")}
+    shown = {k: round(v, 4) for k, v in m.items()
+             if k in ("grasp_error", "push_mse", "push_mse_ceiling", "push_mse_mean", "poke_mse", "poke_mse_ceiling",
+                      "poke_mse_mean")}
     print(f"train-mtl: {m['iterations']} iterations in {m['seconds']:.0f} s; test {shown or '(no test data)'} "
           f"-> {Path(cfg.out) / 'metrics.json'}")
     return 0

@@ -145,3 +145,29 @@ def test_warmup_and_lr_drops_follow_the_schedule(data, tmp_path):
 def test_bad_warmup_is_an_error(data, tmp_path, capsys):
     assert train(["--data", str(data), "--n-grasp", "4", "--warmup", "-1", "--out", str(tmp_path)]) == 2
     assert "--warmup" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("keep", [False, True])
+def test_push_misses_are_left_out_of_the_push_loss_unless_kept(data, tmp_path, keep):
+    """Rows marked ``contact`` 0 (the push did not move the object) do not train or score the
+    push head by default; ``--push-misses`` keeps them."""
+    import shutil
+
+    import h5py
+
+    from collect import schema as S
+
+    folder = tmp_path / "data"
+    shutil.copytree(data, folder)
+    marked = 0
+    for path in sorted(folder.glob("push-*.h5")):
+        with h5py.File(path, "a") as f:
+            contact = f[S.CONTACT][()]
+            contact[0] = 0  # the first push of every shard becomes a miss
+            f[S.CONTACT][...] = contact
+            marked += int(path.name.startswith("push-train")) * int((contact == 0).sum())
+    m = train_run(TrainConfig(data=(str(folder),), out=str(tmp_path / "run"), n_push=6, iters=1, batch=4,
+                              eval_every=1, push_misses=keep))
+    assert m["train_counts"]["push"] == (6 if keep else 6 - marked)
+    assert m["test_counts"]["push"] < 6 or keep
+    assert {"push_mse_ceiling", "push_mse_mean"} <= m.keys()

@@ -32,7 +32,7 @@ def test_small_run_fields(tmp_path, task):
         dtype = d[key].dtype
         assert dtype.kind in "iu" if kind == "i" else (dtype.kind == kind if len(kind) == 1 else dtype == kind), key
     with h5py.File(next(tmp_path.glob(f"{task}-train-*.h5"))) as f:
-        assert f.attrs["task"] == task and f.attrs["format_version"] == 1
+        assert f.attrs["task"] == task and f.attrs["format_version"] == S.FORMAT_VERSION
     if task == "grasp":
         assert d[S.PATCH].dtype == np.uint8 and d[S.SUCCESS].dtype == np.uint8
         assert set(np.unique(d[S.SUCCESS])) <= {0, 1}
@@ -114,9 +114,47 @@ def test_grasp_labels_match_known_outcomes(box):
 def test_loader_names_foreign_and_truncated_files(tmp_path):
     with h5py.File(tmp_path / "grasp-train-00000.h5", "w") as f:
         f.attrs["task"] = "grasp"
-        f.attrs["format_version"] = 2
-    with pytest.raises(DatasetError, match="format_version 2"):
+        f.attrs["format_version"] = 3
+    with pytest.raises(DatasetError, match="format_version 3"):
         load_task([tmp_path], "grasp", "train")
     (tmp_path / "grasp-train-00000.h5").write_bytes(b"\x89HDF\r\n")
     with pytest.raises(DatasetError, match="cannot be read"):
         load_task([tmp_path], "grasp", "train")
+
+
+def _rewrite_as_version_1(folder, task: str) -> None:
+    """Make the folder's shards of ``task`` look like version 1 (attribute and fields)."""
+    for path in folder.glob(f"{task}-train-*.h5"):
+        with h5py.File(path, "a") as f:
+            f.attrs["format_version"] = 1
+            for key in (S.MATERIAL, S.OBJECT_EXTENT):
+                del f[key]
+
+
+@pytest.mark.parametrize("task", ["push", "poke"])
+def test_version_1_push_and_poke_shards_name_the_command_that_recollects_them(tmp_path, task):
+    run(CollectConfig(task=task, n=2, out=str(tmp_path), workers=1, shard_size=2))
+    _rewrite_as_version_1(tmp_path, task)
+    with pytest.raises(DatasetError, match=f"format_version 1.*collect --task {task} --n N --out .* --overwrite"):
+        load_task([tmp_path], task, "train")
+
+
+def test_version_1_grasp_shards_still_read(tmp_path):
+    """Grasp fields and their meaning did not change in version 2."""
+    run(CollectConfig(task="grasp", n=2, out=str(tmp_path), workers=1, shard_size=2))
+    _rewrite_as_version_1(tmp_path, "grasp")
+    d = load_task([tmp_path], "grasp", "train")
+    assert len(d[S.SUCCESS]) == 2 and S.MATERIAL not in d
+
+
+def test_pushes_aimed_at_a_flat_object_move_it(tmp_path):
+    """An 8 mm plate: the fingers pass below its top (z under PUSH_TOP of its seen height), and
+    nearly every sampled push moves it; before, most pushes passed over flat objects."""
+    from collect.episodes import push_episode
+    from envs.workcell import Workcell
+    from tests.helpers import box_object
+
+    cell = Workcell(box_object(tmp_path, size=(0.06, 0.04, 0.008), material="wood"))
+    rows = [push_episode(cell, np.random.default_rng([seed, 3])) for seed in range(10)]
+    assert all(r[S.ACTION][4] < 0.008 for r in rows)
+    assert sum(int(r[S.CONTACT]) for r in rows) >= 8

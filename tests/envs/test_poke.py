@@ -37,7 +37,7 @@ def table_slope():
     return outcome.response[0]
 
 
-@pytest.mark.parametrize("softer, stiffer", list(zip(MATERIALS, MATERIALS[1:])))
+@pytest.mark.parametrize("softer, stiffer", list(zip(MATERIALS, MATERIALS[1:], strict=False)))
 def test_stiffer_material_reads_a_steeper_slope(slopes, softer, stiffer):
     assert slopes[stiffer] > 1.6 * slopes[softer]
 
