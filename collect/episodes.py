@@ -27,7 +27,7 @@ PUSH_TOP = 0.6  # z_push_height stays below this fraction of the object's seen h
 # fingers meet the object instead of passing over a flat one
 PUSH_REACH = 0.22  # m, start and end of a push stay inside [-0.22, 0.22]^2
 PUSH_MISS = 1.3  # lateral offsets up to 1.3 x the half-width: some pushes miss, as in the real data
-POKE_TRIES = 32  # points drawn on the object before a poke episode is given up
+POKE_TRIES = 16  # points drawn on the object before a poke episode is given up
 POKE_STILL = 1.0  # s, the longest wait for the object to come to rest before a poke
 POKE_LEVEL = 5  # px, side of the window over which the height map must be level for a poke point
 
@@ -48,16 +48,20 @@ def _mask_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rows, cols
 
 
-def samples_on_mask(cell: Workcell, mask: np.ndarray, rng: np.random.Generator,
-                    n: int) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``n`` uniformly drawn points of the object's image region, each (table xy m, pixel uv)."""
+def iter_on_mask(cell: Workcell, mask: np.ndarray, rng: np.random.Generator, n: int):
+    """Yield up to ``n`` uniformly drawn points of the object's image region, each (table xy m,
+    pixel uv), drawing each only when it is asked for."""
     rows, cols = _mask_pixels(mask)
-    out = []
     for _ in range(n):
         k = int(rng.integers(len(rows)))
         uv = np.array([cols[k], rows[k]], dtype=float) + rng.uniform(0, 1, 2)
-        out.append((cell.camera.pixel_to_table(uv[None])[0], uv))
-    return out
+        yield cell.camera.pixel_to_table(uv[None])[0], uv
+
+
+def samples_on_mask(cell: Workcell, mask: np.ndarray, rng: np.random.Generator,
+                    n: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``n`` uniformly drawn points of the object's image region, each (table xy m, pixel uv)."""
+    return list(iter_on_mask(cell, mask, rng, n))
 
 
 def sample_on_mask(cell: Workcell, mask: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -211,7 +215,7 @@ def poke_episode(cell: Workcell, rng: np.random.Generator, save_images: bool = F
     level = mask & (cv2.dilate(height, kernel) - cv2.erode(height, kernel) <= POKE_FLAT)
     inner = mask & np.roll(mask, 2, 0) & np.roll(mask, -2, 0) & np.roll(mask, 2, 1) & np.roll(mask, -2, 1)
     region = next(r for r in (level & inner, inner, mask) if r.any())
-    for xy, _ in samples_on_mask(cell, region, rng, POKE_TRIES):
+    for xy, _ in iter_on_mask(cell, region, rng, POKE_TRIES):
         spot = poke_pose(cell, float(xy[0]), float(xy[1]), height)
         if spot is not None:
             break

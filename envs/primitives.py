@@ -25,6 +25,7 @@ from envs.workcell import FINGER_CLOSED, FINGER_OPEN, HOME_Q, TCP_TO_TIP, Workce
 APPROACH_Z = 0.17  # m, tcp height before descending; fingertips then clear a 0.12 m object
 GRASP_TIP_Z = 0.0005  # m, height of the probe (the fingers' lowest point) when they close;
 # the finger boxes then end 3.5 mm above the table and reach the sides of a flat object
+STRAIGHT_SPACING = 0.06  # m, between the IK waypoints of a straight descent
 LIFT_Z = 0.15  # m, tcp height after lifting
 LIFT_SUCCESS = 0.05  # m, the object's rise that counts as lifted
 CLOSED_FULLY = 0.004  # m, a pad gap below this means the fingers met: nothing held
@@ -88,7 +89,8 @@ def _descend_to(cell: Workcell, x: float, y: float, z: float, yaw: float, durati
     q_top = cell.solve_ik(top, yaw, site=site, flip=flip)
     cell.set_arm(q_top)
     if straight:
-        path = cell.line_waypoints(top, np.array([x, y, z]), yaw, q_top, site=site, flip=flip)
+        path = cell.line_waypoints(top, np.array([x, y, z]), yaw, q_top, spacing=STRAIGHT_SPACING, site=site,
+                                   flip=flip)
     else:
         path = np.array([q_top, cell.solve_ik([x, y, z], yaw, seed=q_top, site=site, flip=flip)])
     cell.follow(path, duration)
@@ -209,16 +211,27 @@ def _highest_below(cell: Workcell, high: np.ndarray, pts: np.ndarray, z: float, 
     at that point's pixel for height h, not for the table: each height from z up to
     ``top`` is looked up where it would appear, POKE_LEVEL_STEP m apart.
     """
-    size = high.shape[0]
-    found = -np.inf
-    for level in np.arange(z, max(z, top) + POKE_LEVEL_STEP, POKE_LEVEL_STEP):
-        uv = np.clip(cell.camera.table_to_pixel(pts, z=level).astype(int), 0, size - 1)
-        seen = high[uv[:, 1], uv[:, 0]]
-        if level == z:
-            found = float(seen.max())
-        elif (seen >= level).any():
-            found = max(found, float(seen[seen >= level].max()))
-    return found
+    levels = np.arange(z, max(z, top) + POKE_LEVEL_STEP, POKE_LEVEL_STEP)
+    points = np.c_[np.tile(pts, (len(levels), 1)), np.repeat(levels, len(pts))]
+    uv = np.clip(cell.camera.project(points).astype(int), 0, high.shape[0] - 1)
+    seen = high[uv[:, 1], uv[:, 0]].reshape(len(levels), len(pts))
+    counts = seen >= levels[:, None]
+    counts[0] = True  # at z itself, whatever is seen there
+    return float(seen[counts].max())
+
+
+def _yaw_order(cell: Workcell, high: np.ndarray, xy: np.ndarray, right, top: float) -> np.ndarray:
+    """The POKE_YAWS hand orientations, those that put the right finger over the lowest
+    ground (seen at the finger's own height, a quick first look) first."""
+    centre, grid, lowest = right
+    yaws = np.arange(POKE_YAWS) * (2 * np.pi / POKE_YAWS)
+    seen = []
+    for yaw in yaws:
+        c, s = np.cos(yaw), np.sin(yaw)
+        pts = xy + centre @ np.array([[-s, c], [c, s]])
+        uv = np.clip(cell.camera.table_to_pixel(pts[None], z=lowest)[0].astype(int), 0, high.shape[0] - 1)
+        seen.append(high[uv[1], uv[0]])
+    return yaws[np.argsort(seen, kind="stable")]
 
 
 def poke_pose(cell: Workcell, x: float, y: float, height: np.ndarray | None = None) -> PokePose | None:
@@ -238,13 +251,13 @@ def poke_pose(cell: Workcell, x: float, y: float, height: np.ndarray | None = No
 
     r = cell.model.geom_size[cell.model.geom("probe").id][0]
     ring = np.r_[[[0.0, 0.0]], r * np.c_[np.cos(np.arange(6) * np.pi / 3), np.sin(np.arange(6) * np.pi / 3)]]
-    under, parts = cell.surface_heights(np.array([x, y]) + ring)
+    under, geoms = cell.surface_heights(np.array([x, y]) + ring)
     surface = float(under.max())
     # What lies deeper than the press reaches is never touched (the edge of a bottle's cap);
     # what it reaches must be level, include the point itself, and be one convex part: where
     # two overlap, the probe would meet both and read twice the material's stiffness.
     reached = under >= surface - POKE_DEPTH - POKE_MARGIN
-    touched = parts[reached]
+    touched = geoms[reached]
     if not reached[0] or under[reached].min() < surface - POKE_FLAT or len(set(touched)) > 1 \
             or touched[0] not in cell.object_geoms:
         return None
@@ -254,17 +267,23 @@ def poke_pose(cell: Workcell, x: float, y: float, height: np.ndarray | None = No
     k = 2 * POKE_DILATE + 1
     high = cv2.dilate(height, np.ones((k, k), np.uint8))
     top = float(high.max())
-    spacing = cell.camera.metres_per_pixel
+    spacing = POKE_DILATE * cell.camera.metres_per_pixel  # the dilation fills the pixels between samples
     parts = [(centre, _grid(half, spacing), bottom + above) for centre, half, above in _footprints(cell)]
-    best = None
-    for yaw in np.arange(POKE_YAWS) * (2 * np.pi / POKE_YAWS):
+    centre_xy = np.array([x, y])
+    for yaw in _yaw_order(cell, high, centre_xy, parts[1], top):
         c, s = np.cos(yaw), np.sin(yaw)
         hand = np.array([[-s, c], [c, s]])  # rows: the hand's x and y axes in the table frame
-        gap = min(lowest - _highest_below(cell, high, np.array([x, y]) + (centre + grid) @ hand, lowest, top)
-                  for centre, grid, lowest in parts)
-        if gap >= POKE_MARGIN and (best is None or gap > best.clearance + 1e-4):
-            best = PokePose(yaw=float(yaw), surface_z=surface, clearance=gap)
-    return best
+        gap = np.inf
+        for centre, grid, lowest in parts:  # the finger boxes first: they fail most often
+            if lowest - top >= POKE_MARGIN:  # nothing in the scene reaches up to this part
+                gap = min(gap, lowest - top)
+                continue
+            gap = min(gap, lowest - _highest_below(cell, high, centre_xy + (centre + grid) @ hand, lowest, top))
+            if gap < POKE_MARGIN:
+                break
+        else:
+            return PokePose(yaw=float(yaw), surface_z=surface, clearance=gap)
+    return None
 
 
 def poke(cell: Workcell, x: float, y: float, pose: PokePose | None = None) -> PokeOutcome:
