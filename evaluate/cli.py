@@ -324,6 +324,9 @@ def eval_poke(cfg, net, norm, device, bar) -> tuple[dict, list[dict]]:
         except Discard:
             bar.update(1)
             continue
+        if not row[S.CONTACT]:  # no response was measured; training leaves these out too
+            bar.update(1)
+            continue
         with torch.no_grad():
             pred = net.poke(to_tensor(row[S.IMAGE][None], device)).cpu().numpy()[0] * std + mean
         rows.append({"task": "poke", "episode": i, "policy": "model", "object_id": cell.obj.object_id,
