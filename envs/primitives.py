@@ -220,15 +220,20 @@ def _highest_below(cell: Workcell, high: np.ndarray, pts: np.ndarray, z: float, 
     return float(seen[counts].max())
 
 
-def _yaw_order(cell: Workcell, high: np.ndarray, xy: np.ndarray, right, top: float) -> np.ndarray:
+def _hand_axes(yaw: float) -> np.ndarray:
+    """(2, 2) rows: the hand's x and y (closing) axes in the table frame, as top_down_rotation."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[-s, c], [c, s]])
+
+
+def _yaw_order(cell: Workcell, high: np.ndarray, xy: np.ndarray, right) -> np.ndarray:
     """The POKE_YAWS hand orientations, those that put the right finger over the lowest
     ground (seen at the finger's own height, a quick first look) first."""
-    centre, grid, lowest = right
+    centre, _, lowest = right
     yaws = np.arange(POKE_YAWS) * (2 * np.pi / POKE_YAWS)
     seen = []
     for yaw in yaws:
-        c, s = np.cos(yaw), np.sin(yaw)
-        pts = xy + centre @ np.array([[-s, c], [c, s]])
+        pts = xy + centre @ _hand_axes(yaw)
         uv = np.clip(cell.camera.table_to_pixel(pts[None], z=lowest)[0].astype(int), 0, high.shape[0] - 1)
         seen.append(high[uv[1], uv[0]])
     return yaws[np.argsort(seen, kind="stable")]
@@ -270,9 +275,8 @@ def poke_pose(cell: Workcell, x: float, y: float, height: np.ndarray | None = No
     spacing = POKE_DILATE * cell.camera.metres_per_pixel  # the dilation fills the pixels between samples
     parts = [(centre, _grid(half, spacing), bottom + above) for centre, half, above in _footprints(cell)]
     centre_xy = np.array([x, y])
-    for yaw in _yaw_order(cell, high, centre_xy, parts[1], top):
-        c, s = np.cos(yaw), np.sin(yaw)
-        hand = np.array([[-s, c], [c, s]])  # rows: the hand's x and y axes in the table frame
+    for yaw in _yaw_order(cell, high, centre_xy, parts[1]):
+        hand = _hand_axes(yaw)
         gap = np.inf
         for centre, grid, lowest in parts:  # the finger boxes first: they fail most often
             if lowest - top >= POKE_MARGIN:  # nothing in the scene reaches up to this part
