@@ -42,10 +42,18 @@ def _conv(cin: int, cout: int, k: int, stride: int = 1) -> list[nn.Module]:
     return [nn.Conv2d(cin, cout, k, stride=stride, padding=k // 2), nn.BatchNorm2d(cout), nn.ReLU(inplace=True)]
 
 
-class MultiTaskNet(nn.Module):
-    """Args: preset: 'paper' or 'small'. tasks: which heads exist (a subset of TASKS)."""
+def _hidden(cin: int, cout: int, norm: bool) -> list[nn.Module]:
+    """A head's hidden fc layer: Linear, then BatchNorm1d when ``norm`` (not in the paper)."""
+    return [nn.Linear(cin, cout)] + ([nn.BatchNorm1d(cout)] if norm else [])
 
-    def __init__(self, preset: str, tasks: tuple[str, ...] = TASKS):
+
+class MultiTaskNet(nn.Module):
+    """Args: preset: 'paper' or 'small'. tasks: which heads exist (a subset of TASKS).
+    head_norm: BatchNorm1d after each hidden fc layer of the heads (not in the paper: the
+    paper's heads have none, and their ReLUs die in the first optimiser steps,
+    docs/results.md "Leaving the plateau")."""
+
+    def __init__(self, preset: str, tasks: tuple[str, ...] = TASKS, head_norm: bool = False):
         super().__init__()
         if preset not in PRESETS:
             raise ValueError(f"unknown preset {preset!r}; choose one of {sorted(PRESETS)}")
@@ -53,6 +61,7 @@ class MultiTaskNet(nn.Module):
         if bad or not tasks:
             raise ValueError(f"tasks must be a non-empty subset of {TASKS}, got {tasks}")
         self.preset, self.tasks = preset, tuple(t for t in TASKS if t in tasks)
+        self.head_norm = head_norm
         p = PRESETS[preset]
         c1, c2, c3 = p.conv
         self.tower = nn.Sequential(
@@ -63,18 +72,18 @@ class MultiTaskNet(nn.Module):
         flat = c3 * FEATURE_HW * FEATURE_HW
         if "grasp" in self.tasks:
             self.grasp_head = nn.Sequential(
-                nn.Flatten(), nn.Linear(flat, p.grasp_fc), nn.Dropout(0.5), nn.ReLU(inplace=True),
-                nn.Linear(p.grasp_fc, p.grasp_fc), nn.Dropout(0.5), nn.ReLU(inplace=True),
+                nn.Flatten(), *_hidden(flat, p.grasp_fc, head_norm), nn.Dropout(0.5), nn.ReLU(inplace=True),
+                *_hidden(p.grasp_fc, p.grasp_fc, head_norm), nn.Dropout(0.5), nn.ReLU(inplace=True),
                 nn.Linear(p.grasp_fc, N_ANGLES))
         if "push" in self.tasks:
             self.push_conv = nn.Sequential(*_conv(c3, p.push_conv, 5))
             self.push_head = nn.Sequential(
-                nn.Flatten(), nn.Linear(2 * p.push_conv * FEATURE_HW * FEATURE_HW, p.push_fc),
+                nn.Flatten(), *_hidden(2 * p.push_conv * FEATURE_HW * FEATURE_HW, p.push_fc, head_norm),
                 nn.Dropout(0.5), nn.ReLU(inplace=True), nn.Linear(p.push_fc, 5))
         if "poke" in self.tasks:
             self.poke_head = nn.Sequential(
-                nn.Flatten(), nn.Linear(flat, p.poke_fc), nn.ReLU(inplace=True),
-                nn.Linear(p.poke_fc, p.poke_fc), nn.ReLU(inplace=True), nn.Linear(p.poke_fc, 2))
+                nn.Flatten(), *_hidden(flat, p.poke_fc, head_norm), nn.ReLU(inplace=True),
+                *_hidden(p.poke_fc, p.poke_fc, head_norm), nn.ReLU(inplace=True), nn.Linear(p.poke_fc, 2))
 
     def features(self, images: torch.Tensor) -> torch.Tensor:
         """(B, 3, 64, 64) float images in [0, 1] -> (B, c3, 8, 8) shared features."""

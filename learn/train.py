@@ -27,6 +27,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
+OPTIMIZERS = ("rmsprop", "adam")
 FOLD_SALT = 7919  # folds draw from their own stream, independent of --seed
 
 
@@ -46,6 +47,8 @@ class TrainConfig:
     batch: int = 128
     """Examples per task per iteration."""
     lr: float = 0.002
+    optimizer: str = "rmsprop"
+    """'rmsprop' (the paper's, with ``momentum`` and ``decay``) or 'adam' (betas 0.9, 0.999)."""
     momentum: float = 0.9
     decay: float = 0.9
     """RMSProp's squared-gradient averaging constant."""
@@ -63,6 +66,10 @@ class TrainConfig:
     """CPU threads for torch; 0 = torch's default."""
     augment: bool = False
     """Train on the eight exact symmetries of the top-down view (learn/augment.py); not in the paper."""
+    head_norm: bool = False
+    """BatchNorm1d after each hidden fc layer of the heads (not in the paper). Without it the
+    heads' ReLUs die in the first optimiser steps and a run can stay at the coin-flip loss
+    (docs/results.md, "Leaving the plateau")."""
     push_misses: bool = False
     """Keep pushes that did not move the object (``contact`` 0) in the push loss and the push
     test figures. Left out by default: their two images are the same, so their action cannot
@@ -80,6 +87,8 @@ class TrainConfig:
             raise ValueError("all of --n-grasp, --n-push, --n-poke are 0: nothing to train")
         if self.iters < 1 or self.batch < 1 or self.eval_every < 1 or self.lr_step < 1:
             raise ValueError("--iters, --batch, --eval-every and --lr-step must be >= 1")
+        if self.optimizer not in OPTIMIZERS:
+            raise ValueError(f"--optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}")
         if self.warmup < 0:
             raise ValueError(f"--warmup must be >= 0, got {self.warmup}")
         if self.device not in ("auto", "cpu", "cuda"):
@@ -305,8 +314,11 @@ def run(cfg: TrainConfig) -> dict:
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg) | {"resolved_device": str(device)}, indent=1))
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    net = MultiTaskNet(cfg.arch, tuple(train)).to(device)
-    opt = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.decay, momentum=cfg.momentum)
+    net = MultiTaskNet(cfg.arch, tuple(train), head_norm=cfg.head_norm).to(device)
+    if cfg.optimizer == "adam":
+        opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    else:
+        opt = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.decay, momentum=cfg.momentum)
 
     def lr_factor(i: int) -> float:  # i optimizer steps taken so far
         ramp = min(1.0, (i + 1) / cfg.warmup) if cfg.warmup else 1.0
@@ -387,6 +399,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--iters", type=int, default=2000)
     p.add_argument("--batch", type=int, default=128)
     p.add_argument("--lr", type=float, default=0.002)
+    p.add_argument("--optimizer", default="rmsprop", help="rmsprop (the paper's) or adam")
     p.add_argument("--eval-every", type=int, default=200)
     p.add_argument("--device", default="auto")
     p.add_argument("--seed", type=int, default=0)
@@ -396,6 +409,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--warmup", type=int, default=0, help="iterations of linear lr warm-up (0: none)")
     p.add_argument("--augment", action="store_true",
                    help="train on the view's 8 exact symmetries (quarter turns, mirrors); not in the paper")
+    p.add_argument("--head-norm", action="store_true",
+                   help="BatchNorm1d after each hidden fc layer of the heads (not in the paper); without it "
+                        "the heads' ReLUs can die in the first steps")
     p.add_argument("--push-misses", action="store_true",
                    help="keep pushes that did not move the object in the push loss and test figures "
                         "(default: left out; their two images are the same)")
@@ -407,7 +423,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = TrainConfig(data=tuple(a.data), out=a.out, n_grasp=a.n_grasp, n_push=a.n_push, n_poke=a.n_poke,
                           arch=a.arch, iters=a.iters, batch=a.batch, lr=a.lr, eval_every=a.eval_every,
                           device=a.device, seed=a.seed, fold=a.fold, threads=a.threads, lr_step=a.lr_step,
-                          augment=a.augment, warmup=a.warmup, push_misses=a.push_misses)
+                          augment=a.augment, warmup=a.warmup, push_misses=a.push_misses,
+                          optimizer=a.optimizer, head_norm=a.head_norm)
         m = run(cfg)
     except (ValueError, FileNotFoundError, DatasetError) as err:
         print(f"train-mtl: error: {err}", file=sys.stderr)

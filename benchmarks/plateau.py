@@ -1,0 +1,99 @@
+"""Does grasp training leave the coin-flip plateau early, on every seed? Prints one row per size.
+
+    $ .venv/bin/python benchmarks/plateau.py --data data --sizes 1000 5000 40000 --seeds 10 \\
+          --iters 2000 [--lr 0.0002] [--warmup 200] [--arch small]
+
+Each run is ``train-mtl``'s own ``run`` on N training grasps (fold and seed = the run's
+index), stopped after the first 10% of an ``--iters`` schedule: warm-up and learning-rate
+steps count iterations, so these are exactly the first 10% of the longer run. At that point
+it reports the test AUC (left the plateau: AUC >= 0.65) and, to see why a run stays, the
+share of the grasp head's hidden ReLUs that never fire on 512 test patches.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+LEFT = 0.65  # test AUC that counts as having left the plateau
+
+
+def _cache_loads() -> None:
+    """Read each shard folder once per process: every run here draws from the same arrays."""
+    import learn.data
+
+    read = learn.data.load_task
+    memo: dict = {}
+
+    def load_task(folders, task, split, fields=None):
+        key = (tuple(str(f) for f in folders), task, split, tuple(fields or ()))
+        if key not in memo:
+            memo[key] = read(folders, task, split, fields)
+        return dict(memo[key])
+
+    learn.data.load_task = load_task
+
+
+def dead_share(run_dir: Path, patches: np.ndarray) -> float:
+    """Share of the grasp head's hidden ReLU units that are zero on every one of ``patches``."""
+    import torch
+
+    from learn.checkpoint import load
+    from learn.model import to_tensor
+
+    net, _ = load(run_dir)
+    net.eval()
+    outs = []
+    hooks = [m.register_forward_hook(lambda _m, _i, o: outs.append(o.detach()))
+             for m in net.grasp_head if isinstance(m, torch.nn.ReLU)]
+    with torch.no_grad():
+        net.grasp(to_tensor(patches, "cpu"))
+    for h in hooks:
+        h.remove()
+    alive = torch.cat([(o > 0).any(dim=0) for o in outs])
+    return float(1 - alive.float().mean())
+
+
+def main() -> None:
+    from learn.data import load_task
+    from learn.train import TrainConfig, run
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--data", nargs="+", required=True)
+    p.add_argument("--sizes", nargs="+", type=int, default=[1000, 5000, 40000])
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--iters", type=int, default=2000, help="the schedule whose first 10%% is run")
+    p.add_argument("--arch", default="small")
+    p.add_argument("--lr", type=float, default=None, help="default: train-mtl's for the preset")
+    p.add_argument("--warmup", type=int, default=None, help="default: train-mtl's for the preset")
+    p.add_argument("--optimizer", default=None, help="default: train-mtl's for the preset")
+    p.add_argument("--head-norm", action="store_true", help="BatchNorm1d in the heads' hidden layers")
+    p.add_argument("--threads", type=int, default=2)
+    a = p.parse_args()
+    _cache_loads()
+    patches = load_task(a.data, "grasp", "test", ["patch"])["patch"][:512]
+    first = max(1, a.iters // 10)
+    extra = {k: v for k, v in (("lr", a.lr), ("warmup", a.warmup), ("optimizer", a.optimizer)) if v is not None}
+    if a.head_norm:
+        extra["head_norm"] = True
+    print(f"arch {a.arch}, {extra or 'preset defaults'}, AUC at iteration {first} of {a.iters}")
+    print("| grasps | runs | AUC >= 0.65 | AUC min / median / max | dead head units, median |")
+    print("| --- | --- | --- | --- | --- |")
+    for size in a.sizes:
+        aucs, dead = [], []
+        for seed in range(a.seeds):
+            with tempfile.TemporaryDirectory() as out:
+                m = run(TrainConfig(data=tuple(a.data), out=out, n_grasp=size, arch=a.arch, iters=first,
+                                    eval_every=first, seed=seed, fold=seed, threads=a.threads, **extra))
+                aucs.append(m["grasp_auc"])
+                dead.append(dead_share(Path(out), patches))
+        aucs = np.array(aucs)
+        print(f"| {size} | {len(aucs)} | {(aucs >= LEFT).sum()} | {aucs.min():.3f} / {np.median(aucs):.3f} / "
+              f"{aucs.max():.3f} | {np.median(dead):.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
