@@ -84,6 +84,25 @@ def test_checkpoint_round_trip(tmp_path):
         checkpoint.load(tmp_path / "m.safetensors", expect_preset="paper")
 
 
+def test_head_norm_round_trip_and_checkpoints_from_before_it(tmp_path):
+    """A --head-norm model comes back with its BatchNorm layers; a checkpoint written without
+    the head_norm field (before it existed) loads as the paper's heads."""
+    from safetensors.torch import load_file, save_file
+
+    net = MultiTaskNet("small", ("grasp", "push", "poke"), head_norm=True).eval()
+    checkpoint.save(tmp_path / "n.safetensors", net, {})
+    back, _ = checkpoint.load(tmp_path / "n.safetensors")
+    assert back.head_norm and sum(isinstance(m, torch.nn.BatchNorm1d) for m in back.modules()) == 5
+    x = _imgs()
+    assert torch.equal(net.grasp(x), back.grasp(x))
+    plain = MultiTaskNet("small", ("grasp",)).eval()
+    save_file(plain.state_dict(), str(tmp_path / "old.safetensors"),
+              metadata={"preset": "small", "tasks": '["grasp"]', "norm": "{}", "extra": "{}"})
+    old, _ = checkpoint.load(tmp_path / "old.safetensors")
+    assert not old.head_norm and torch.equal(old.grasp(x), plain.grasp(x))
+    assert load_file(str(tmp_path / "old.safetensors")).keys() == old.state_dict().keys()
+
+
 def test_task_specific_model_has_no_other_heads():
     net = MultiTaskNet("small", ("grasp",))
     assert not hasattr(net, "push_head") and not hasattr(net, "poke_head")
