@@ -129,8 +129,9 @@ def _set_probe_pairs(m: mujoco.MjModel, stiffness: float) -> None:
     MuJoCo's soft contact is defined in acceleration: at a constant impedance d, a timeconst
     tc gives a normal force of depth / ((1 - d) tc^2 A) where A, the contact's inverse
     effective mass, is approximated by the two bodies' ``body_invweight0``. Solving for tc
-    makes the probe's spring the material's, not the object's mass. Friction and condim are
-    what MuJoCo's own mixing would give the pair (element-wise maximum).
+    makes the probe's spring the material's, not the object's mass. Friction is what MuJoCo's
+    own mixing would give the pair (element-wise maximum); the pair's condim is 3 (set in
+    build_model), for which that approximation of A holds without torsional or rolling terms.
     """
     probe = m.geom("probe").id
     inv_mass = m.body_invweight0[m.geom_bodyid[probe], 0] + m.body_invweight0[m.body("object").id, 0]

@@ -35,8 +35,9 @@ def check_shard(f: h5py.File, path: Path, task: str) -> None:
     if S.ATTR_FORMAT_VERSION not in f.attrs or S.ATTR_TASK not in f.attrs:
         raise DatasetError(f"{path} is not a pushgrasp shard (no task/format_version attributes)")
     version = int(f.attrs[S.ATTR_FORMAT_VERSION])
-    if version not in S.READABLE_VERSIONS.get(task, (S.FORMAT_VERSION,)):
-        readable = " or ".join(map(str, S.READABLE_VERSIONS.get(task, (S.FORMAT_VERSION,))))
+    readable_versions = S.READABLE_VERSIONS.get(task, (S.FORMAT_VERSION,))
+    if version not in readable_versions:
+        readable = " or ".join(map(str, readable_versions))
         why = " (version 2 changed how pushes are aimed and framed and how a poke presses)" if version == 1 else ""
         raise DatasetError(f"{path} has format_version {version}; this version of pushgrasp reads {task} "
                            f"shards of version {readable}{why}. Re-collect it: 'collect --task {task} "
