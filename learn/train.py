@@ -29,6 +29,14 @@ log = logging.getLogger(__name__)
 
 OPTIMIZERS = ("rmsprop", "adam")
 FOLD_SALT = 7919  # folds draw from their own stream, independent of --seed
+RARE_SALT = 104729  # the paper's class regime draws its successes from its own stream
+VAL_SALT = b"pushgrasp-validation:"  # hashed with an object's id: is it held out for validation?
+
+
+RECIPES = {  # per preset, what --lr and --head-norm default to (docs/results.md, "Leaving the plateau")
+    "small": {"lr": 0.002, "head_norm": True},
+    "paper": {"lr": 0.002, "head_norm": True},
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,7 +54,8 @@ class TrainConfig:
     iters: int = 2000
     batch: int = 128
     """Examples per task per iteration."""
-    lr: float = 0.002
+    lr: float | None = None
+    """None: the preset's recipe (RECIPES)."""
     optimizer: str = "rmsprop"
     """'rmsprop' (the paper's, with ``momentum`` and ``decay``) or 'adam' (betas 0.9, 0.999)."""
     momentum: float = 0.9
@@ -66,20 +75,35 @@ class TrainConfig:
     """CPU threads for torch; 0 = torch's default."""
     augment: bool = False
     """Train on the eight exact symmetries of the top-down view (learn/augment.py); not in the paper."""
-    head_norm: bool = False
+    head_norm: bool | None = None
     """BatchNorm1d after each hidden fc layer of the heads (not in the paper). Without it the
     heads' ReLUs die in the first optimiser steps and a run can stay at the coin-flip loss
-    (docs/results.md, "Leaving the plateau")."""
+    (docs/results.md, "Leaving the plateau"). None: the preset's recipe (RECIPES)."""
     push_misses: bool = False
     """Keep pushes that did not move the object (``contact`` 0) in the push loss and the push
     test figures. Left out by default: their two images are the same, so their action cannot
     be read from them."""
+    val_share: float = 0.0
+    """Share of the training-split objects held out of training as a validation set (chosen by
+    a hash of the object's id: the same objects for every task, fold and seed). Each task's
+    validation loss then chooses the iteration whose test figures are reported for it
+    (metrics.json ``selected``); 0: no validation set, the last iteration is reported."""
+    val_max: int = 1000
+    """At most this many validation examples per task (a fixed draw), to keep evaluation cheap."""
+    grasp_success_share: float = 0.0
+    """Subsample successful grasps in training, validation and test data until they make this
+    share of each (the paper's regime: 3K successes of 40K, 0.075); 0: the data as collected."""
 
     def __post_init__(self):
         from learn.model import PRESETS
 
         if self.arch not in PRESETS:
             raise ValueError(f"--arch must be one of {sorted(PRESETS)}, got {self.arch!r}")
+        for name, value in RECIPES[self.arch].items():  # what was left to the preset
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
+        if self.lr <= 0:
+            raise ValueError(f"--lr must be > 0, got {self.lr}")
         for name in ("n_grasp", "n_push", "n_poke"):
             if getattr(self, name) < 0:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
@@ -95,6 +119,12 @@ class TrainConfig:
             raise ValueError(f"--device must be auto, cpu or cuda, got {self.device!r}")
         if not self.data:
             raise ValueError("--data needs at least one folder")
+        if not 0 <= self.val_share < 1:
+            raise ValueError(f"--val-share must be in [0, 1), got {self.val_share}")
+        if not 0 <= self.grasp_success_share < 1:
+            raise ValueError(f"--grasp-success-share must be in [0, 1), got {self.grasp_success_share}")
+        if self.val_max < 1:
+            raise ValueError(f"--val-max must be >= 1, got {self.val_max}")
 
     @property
     def counts(self) -> dict[str, int]:
@@ -151,33 +181,78 @@ def _measured(task: str, arrays: dict, push_misses: bool) -> dict:
     return {k: v[keep] for k, v in arrays.items()}
 
 
-def load_training_data(cfg: TrainConfig) -> tuple[dict, dict]:
-    """(train, test): task -> arrays, train drawn to the exact counts of ``cfg``."""
+def held_out(object_ids: np.ndarray, share: float) -> np.ndarray:
+    """Boolean mask over rows: those whose object is held out for validation. An object is held
+    out when a hash of its id falls below ``share``, so the choice depends on the object alone."""
+    import zlib
+
+    ids, inverse = np.unique(object_ids, return_inverse=True)
+    held = np.array([zlib.crc32(VAL_SALT + bytes(i)) < share * 2**32 for i in ids], dtype=bool)
+    return held[inverse] if len(ids) else np.zeros(0, dtype=bool)
+
+
+def rare_successes(success: np.ndarray, share: float, stream: int) -> np.ndarray:
+    """Sorted row indices keeping every failure and a fixed random draw of the successes that
+    makes them ``share`` of the rows (the paper's class regime)."""
+    pos, neg = np.flatnonzero(success > 0.5), np.flatnonzero(success <= 0.5)
+    k = min(len(pos), int(round(share * len(neg) / (1 - share))))
+    keep = np.random.default_rng([RARE_SALT, stream]).permutation(pos)[:k]
+    return np.sort(np.concatenate([neg, keep]))
+
+
+def _rows(arrays: dict, idx: np.ndarray) -> dict:
+    return {k: v[idx] for k, v in arrays.items()}
+
+
+def load_training_data(cfg: TrainConfig) -> tuple[dict, dict, dict]:
+    """(train, val, test): task -> arrays. train is drawn to the exact counts of ``cfg`` from the
+    objects not held out; val (empty without ``val_share``) holds the held-out objects' rows."""
+    from collect import schema as S
     from collect.schema import TASK_IDS
     from learn.data import DatasetError, load_task, shard_paths
 
-    train, test = {}, {}
+    train, val, test = {}, {}, {}
     for task, n in cfg.counts.items():
         if n == 0:
             continue
         if not shard_paths(list(cfg.data), task, "train"):
             raise DatasetError(f"no {task}-train-*.h5 shards in {', '.join(cfg.data)}; "
                                f"collect them with 'collect --task {task} --n N --out DIR'")
-        full = _targets(task, load_task(list(cfg.data), task, "train"))
-        available = len(next(iter(full.values())))
+        raw = load_task(list(cfg.data), task, "train")
+        full = _targets(task, raw)
+        pool = np.arange(len(raw[S.OBJECT_ID]))
+        if task == "grasp" and cfg.grasp_success_share:
+            pool = rare_successes(full["success"], cfg.grasp_success_share, 0)
+        held = held_out(raw[S.OBJECT_ID][pool], cfg.val_share) if cfg.val_share else np.zeros(len(pool), bool)
+        available = int((~held).sum())
         if n > available:
-            raise DatasetError(f"--n-{task} {n} asks for more {task} examples than the data hold: "
-                               f"{available} in {', '.join(cfg.data)}")
-        pick = np.random.default_rng([FOLD_SALT, cfg.fold, TASK_IDS[task]]).permutation(available)[:n]
-        train[task] = _measured(task, {k: v[pick] for k, v in full.items()}, cfg.push_misses)
+            regime = f" at success share {cfg.grasp_success_share}" if task == "grasp" and cfg.grasp_success_share else ""
+            kept = f" (the rest of the objects are held out for validation by --val-share {cfg.val_share})" \
+                if cfg.val_share else ""
+            raise DatasetError(f"--n-{task} {n} asks for more {task} examples than the data hold{regime}: "
+                               f"{available} in {', '.join(cfg.data)}{kept}")
+        rng = np.random.default_rng([FOLD_SALT, cfg.fold, TASK_IDS[task]])
+        pick = pool[~held][rng.permutation(available)[:n]]
+        train[task] = _measured(task, _rows(full, pick), cfg.push_misses)
+        if held.any():
+            v = pool[held]
+            v = v[np.random.default_rng([FOLD_SALT, TASK_IDS[task]]).permutation(len(v))[:cfg.val_max]]
+            val[task] = _measured(task, _rows(full, np.sort(v)), cfg.push_misses)
+        elif cfg.val_share:
+            log.warning("no %s training object falls in the validation share %s: %s has no validation set",
+                        task, cfg.val_share, task)
         if shard_paths(list(cfg.data), task, "test"):
-            test[task] = _measured(task, _targets(task, load_task(list(cfg.data), task, "test")), cfg.push_misses)
+            t = _targets(task, load_task(list(cfg.data), task, "test"))
+            if task == "grasp" and cfg.grasp_success_share:
+                t = _rows(t, rare_successes(t["success"], cfg.grasp_success_share, 1))
+            test[task] = _measured(task, t, cfg.push_misses)
         else:
             log.warning("no %s test-split shards in %s: %s is trained but not evaluated", task, cfg.data, task)
-    return train, test
+    return train, val, test
 
 
 HEAD_INPUTS = {"grasp": ("images",), "push": ("begin", "end"), "poke": ("images",)}
+SELECT_BY = {"grasp": "grasp_loss", "push": "push_mse", "poke": "poke_mse"}  # validation figure, lower is better
 
 
 def _batch(arrays: dict, idx: np.ndarray, task: str, g: np.ndarray | None) -> dict:
@@ -248,7 +323,8 @@ def roc_auc(score: np.ndarray, label: np.ndarray) -> float:
 
 
 def evaluate(net, test: dict, norm: dict, device) -> dict:
-    """Test-split metrics: grasp_error (and grasp_auc), push_mse (normalised) and push_mse_m (m²),
+    """Metrics on held-out data: grasp_error, grasp_balanced_error (the mean of the two classes'
+    error rates), grasp_auc and grasp_loss (cross-entropy), push_mse (normalised) and push_mse_m (m²),
     poke_mse (normalised), poke_mse_slope ((N/mm)²) and poke_mse_intercept (N²), for the active tasks."""
     import torch
 
@@ -265,8 +341,13 @@ def evaluate(net, test: dict, norm: dict, device) -> dict:
                 picked.append(logits[np.arange(len(logits)), t["angle"][i:i + 512]])
             picked = np.concatenate(picked)
             label = t["success"] > 0.5
-            out["grasp_error"] = float(((picked > 0) != label).mean())
+            wrong = (picked > 0) != label
+            out["grasp_error"] = float(wrong.mean())
+            out["grasp_balanced_error"] = float(np.mean([wrong[label].mean() if label.any() else np.nan,
+                                                         wrong[~label].mean() if (~label).any() else np.nan]))
             out["grasp_auc"] = roc_auc(picked, label)
+            out["grasp_loss"] = float(torch.nn.functional.binary_cross_entropy_with_logits(
+                torch.as_tensor(picked), torch.as_tensor(label, dtype=torch.float32)))
         for task in ("push", "poke"):
             if task not in test:
                 continue
@@ -304,9 +385,11 @@ def run(cfg: TrainConfig) -> dict:
         raise ValueError("--device cuda asked for, but torch sees no CUDA device; use --device cpu or auto")
     device = torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
                           ("cpu" if cfg.device == "auto" else cfg.device))
-    train, test = load_training_data(cfg)
+    train, val, test = load_training_data(cfg)
     truth_train = {t: split_truth(a) for t, a in train.items()}
     truth_test = {t: split_truth(a) for t, a in test.items()}
+    for arrays in val.values():
+        split_truth(arrays)
     norm = normalisation(train, cfg.augment)
     ceiling = ceilings(train, test, truth_train, truth_test, norm)
     out = Path(cfg.out)
@@ -336,15 +419,18 @@ def run(cfg: TrainConfig) -> dict:
         pass
     from tqdm import tqdm
 
-    columns = ["iteration", "lr", "loss", "loss_grasp", "loss_push", "loss_poke",
-               "grasp_error", "grasp_auc", "push_mse", "push_mse_m", "poke_mse", "poke_mse_slope",
-               "poke_mse_intercept", "seconds"]
+    figures = ["grasp_error", "grasp_balanced_error", "grasp_auc", "grasp_loss", "push_mse", "push_mse_m",
+               "poke_mse", "poke_mse_slope", "poke_mse_intercept"]
+    columns = ["iteration", "lr", "loss", "loss_grasp", "loss_push", "loss_poke", *figures,
+               *(f"val_{k}" for k in figures if val), "seconds"]
+    selected: dict = {}  # task -> the iteration its validation loss chose, with its figures
     csv_file = open(out / "metrics.csv", "w", newline="")
     log_csv = csv.DictWriter(csv_file, fieldnames=columns)
     log_csv.writeheader()
     start = time.perf_counter()
     bar = tqdm(range(1, cfg.iters + 1), desc="train-mtl", unit="it", mininterval=0.1 if sys.stderr.isatty() else 30)
     metrics: dict = {}
+    val_metrics: dict = {}
     try:
         for it in bar:
             b = {t: _batch(dev[t], rng.integers(0, len(next(iter(dev[t].values()))), cfg.batch), t,
@@ -364,6 +450,17 @@ def run(cfg: TrainConfig) -> dict:
             if it % cfg.eval_every == 0 or it == cfg.iters:
                 metrics = evaluate(net, test, norm, device)
                 row |= metrics
+                if val:
+                    scores = evaluate(net, val, norm, device)
+                    val_metrics = {f"val_{k}": v for k, v in scores.items()}
+                    row |= val_metrics
+                    for task in val:
+                        score = scores[SELECT_BY[task]]
+                        if task not in selected or score < selected[task][f"val_{SELECT_BY[task]}"]:
+                            selected[task] = {"iteration": it, f"val_{SELECT_BY[task]}": score,
+                                              **{k: v for k, v in metrics.items() if k.startswith(task)}}
+                            checkpoint.save(out / f"model-{task}.safetensors", net, norm,
+                                            extra={"counts": cfg.counts, "iteration": it, "selected_by": task})
                 row["seconds"] = time.perf_counter() - start
                 log_csv.writerow(row)
                 csv_file.flush()
@@ -379,9 +476,10 @@ def run(cfg: TrainConfig) -> dict:
     seconds = time.perf_counter() - start
     checkpoint.save(out / checkpoint.CHECKPOINT, net, norm,
                     extra={"counts": cfg.counts, "iters": cfg.iters, "seconds": seconds})
-    final = metrics | ceiling | {"iterations": cfg.iters, "seconds": seconds,
+    final = metrics | val_metrics | ceiling | {"iterations": cfg.iters, "seconds": seconds, "selected": selected,
                        "train_counts": {t: len(next(iter(a.values()))) for t, a in train.items()},
-                       "test_counts": {t: len(next(iter(a.values()))) for t, a in test.items()}}
+                       "test_counts": {t: len(next(iter(a.values()))) for t, a in test.items()},
+                       "val_counts": {t: len(next(iter(a.values()))) for t, a in val.items()}}
     tmp = out / ".metrics.json.tmp"
     tmp.write_text(json.dumps(final, indent=1))
     os.replace(tmp, out / "metrics.json")
@@ -398,7 +496,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--arch", default="small", help="paper or small")
     p.add_argument("--iters", type=int, default=2000)
     p.add_argument("--batch", type=int, default=128)
-    p.add_argument("--lr", type=float, default=0.002)
+    p.add_argument("--lr", type=float, default=None, help="default: the preset's recipe (0.002 for both)")
     p.add_argument("--optimizer", default="rmsprop", help="rmsprop (the paper's) or adam")
     p.add_argument("--eval-every", type=int, default=200)
     p.add_argument("--device", default="auto")
@@ -409,9 +507,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--warmup", type=int, default=0, help="iterations of linear lr warm-up (0: none)")
     p.add_argument("--augment", action="store_true",
                    help="train on the view's 8 exact symmetries (quarter turns, mirrors); not in the paper")
-    p.add_argument("--head-norm", action="store_true",
-                   help="BatchNorm1d after each hidden fc layer of the heads (not in the paper); without it "
-                        "the heads' ReLUs can die in the first steps")
+    p.add_argument("--head-norm", action=argparse.BooleanOptionalAction, default=None,
+                   help="BatchNorm1d after each hidden fc layer of the heads (not in the paper; the default of "
+                        "both presets); --no-head-norm gives the paper's heads, whose ReLUs can die in the first steps")
+    p.add_argument("--val-share", type=float, default=0.0,
+                   help="share of the training objects held out as a validation set that chooses each "
+                        "task's reported iteration (0: none, the last iteration is reported)")
+    p.add_argument("--val-max", type=int, default=1000, help="at most this many validation examples per task")
+    p.add_argument("--grasp-success-share", type=float, default=0.0,
+                   help="subsample successful grasps to this share of train, validation and test "
+                        "(the paper's regime: 0.075); 0: as collected")
     p.add_argument("--push-misses", action="store_true",
                    help="keep pushes that did not move the object in the push loss and test figures "
                         "(default: left out; their two images are the same)")
@@ -424,7 +529,8 @@ def main(argv: list[str] | None = None) -> int:
                           arch=a.arch, iters=a.iters, batch=a.batch, lr=a.lr, eval_every=a.eval_every,
                           device=a.device, seed=a.seed, fold=a.fold, threads=a.threads, lr_step=a.lr_step,
                           augment=a.augment, warmup=a.warmup, push_misses=a.push_misses,
-                          optimizer=a.optimizer, head_norm=a.head_norm)
+                          optimizer=a.optimizer, head_norm=a.head_norm, val_share=a.val_share,
+                          val_max=a.val_max, grasp_success_share=a.grasp_success_share)
         m = run(cfg)
     except (ValueError, FileNotFoundError, DatasetError) as err:
         print(f"train-mtl: error: {err}", file=sys.stderr)
