@@ -6,7 +6,8 @@
 Each run is ``train-mtl``'s own ``run`` on N training grasps (fold and seed = the run's
 index), stopped after the first 10% of an ``--iters`` schedule: warm-up and learning-rate
 steps count iterations, so these are exactly the first 10% of the longer run. At that point
-it reports the test AUC (left the plateau: AUC >= 0.65) and, to see why a run stays, the
+it reports the grasp AUC on the validation objects (training-split objects held out; the test
+split with --val-share 0) (left the plateau: AUC >= 0.65) and, to see why a run stays, the
 share of the grasp head's hidden ReLUs that never fire on 512 test patches.
 """
 
@@ -19,22 +20,6 @@ from pathlib import Path
 import numpy as np
 
 LEFT = 0.65  # test AUC that counts as having left the plateau
-
-
-def _cache_loads() -> None:
-    """Read each shard folder once per process: every run here draws from the same arrays."""
-    import learn.data
-
-    read = learn.data.load_task
-    memo: dict = {}
-
-    def load_task(folders, task, split, fields=None):
-        key = (tuple(str(f) for f in folders), task, split, tuple(fields or ()))
-        if key not in memo:
-            memo[key] = read(folders, task, split, fields)
-        return dict(memo[key])
-
-    learn.data.load_task = load_task
 
 
 def dead_share(run_dir: Path, patches: np.ndarray) -> float:
@@ -58,7 +43,7 @@ def dead_share(run_dir: Path, patches: np.ndarray) -> float:
 
 
 def main() -> None:
-    from learn.data import load_task
+    from learn.data import cached, load_task
     from learn.train import TrainConfig, run
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -70,29 +55,34 @@ def main() -> None:
     p.add_argument("--lr", type=float, default=None, help="default: train-mtl's for the preset")
     p.add_argument("--warmup", type=int, default=None, help="default: train-mtl's for the preset")
     p.add_argument("--optimizer", default=None, help="default: train-mtl's for the preset")
-    p.add_argument("--head-norm", action="store_true", help="BatchNorm1d in the heads' hidden layers")
+    p.add_argument("--head-norm", action=argparse.BooleanOptionalAction, default=None,
+                   help="BatchNorm1d in the heads' hidden layers (default: the preset's recipe)")
+    p.add_argument("--val-share", type=float, default=0.1,
+                   help="training objects held out; their AUC is the one reported (0: the test split's)")
     p.add_argument("--threads", type=int, default=2)
     a = p.parse_args()
-    _cache_loads()
     patches = load_task(a.data, "grasp", "test", ["patch"])["patch"][:512]
     first = max(1, a.iters // 10)
     extra = {k: v for k, v in (("lr", a.lr), ("warmup", a.warmup), ("optimizer", a.optimizer)) if v is not None}
-    if a.head_norm:
-        extra["head_norm"] = True
-    print(f"arch {a.arch}, {extra or 'preset defaults'}, AUC at iteration {first} of {a.iters}")
+    if a.head_norm is not None:
+        extra["head_norm"] = a.head_norm
+    which = "val_grasp_auc" if a.val_share else "grasp_auc"
+    print(f"arch {a.arch}, {extra or 'preset defaults'}, {which} at iteration {first} of {a.iters}")
     print("| grasps | runs | AUC >= 0.65 | AUC min / median / max | dead head units, median |")
     print("| --- | --- | --- | --- | --- |")
-    for size in a.sizes:
-        aucs, dead = [], []
-        for seed in range(a.seeds):
-            with tempfile.TemporaryDirectory() as out:
-                m = run(TrainConfig(data=tuple(a.data), out=out, n_grasp=size, arch=a.arch, iters=first,
-                                    eval_every=first, seed=seed, fold=seed, threads=a.threads, **extra))
-                aucs.append(m["grasp_auc"])
-                dead.append(dead_share(Path(out), patches))
-        aucs = np.array(aucs)
-        print(f"| {size} | {len(aucs)} | {(aucs >= LEFT).sum()} | {aucs.min():.3f} / {np.median(aucs):.3f} / "
-              f"{aucs.max():.3f} | {np.median(dead):.2f} |", flush=True)
+    with cached():  # every run draws from the same arrays: read each shard folder once
+        for size in a.sizes:
+            aucs, dead = [], []
+            for seed in range(a.seeds):
+                with tempfile.TemporaryDirectory() as out:
+                    m = run(TrainConfig(data=tuple(a.data), out=out, n_grasp=size, arch=a.arch, iters=first,
+                                        eval_every=first, seed=seed, fold=seed, threads=a.threads,
+                                        val_share=a.val_share, **extra))
+                    aucs.append(m[which])
+                    dead.append(dead_share(Path(out), patches))
+            aucs = np.array(aucs)
+            print(f"| {size} | {len(aucs)} | {(aucs >= LEFT).sum()} | {aucs.min():.3f} / {np.median(aucs):.3f} / "
+                  f"{aucs.max():.3f} | {np.median(dead):.2f} |", flush=True)
 
 
 if __name__ == "__main__":

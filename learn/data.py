@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 
@@ -69,11 +70,36 @@ def check_shard(f: h5py.File, path: Path, task: str) -> None:
             raise DatasetError(f"{path}: field {key!r} has dtype {ds.dtype}, expected {kind}")
 
 
+_memo: dict | None = None  # set inside cached(): (folders, task, split, fields) -> arrays
+
+
+@contextlib.contextmanager
+def cached():
+    """Inside this block load_task reads each (folders, task, split, fields) once and hands out
+    the same arrays again (callers must not write into them): for sweeps of many runs on one
+    dataset in one process."""
+    global _memo
+    outer, _memo = _memo, ({} if _memo is None else _memo)
+    try:
+        yield
+    finally:
+        _memo = outer
+
+
 def load_task(folders: list[str | Path], task: str, split: str, fields: list[str] | None = None) -> dict:
     """Concatenate the ``task``/``split`` shards of ``folders``: field -> (N, ...) array.
 
     Returns an empty dict when no such shard exists. Raises DatasetError on a bad shard.
     """
+    if _memo is None:
+        return _read(folders, task, split, fields)
+    key = (tuple(str(f) for f in folders), task, split, tuple(fields or ()))
+    if key not in _memo:
+        _memo[key] = _read(folders, task, split, fields)
+    return dict(_memo[key])
+
+
+def _read(folders: list[str | Path], task: str, split: str, fields: list[str] | None) -> dict:
     out: dict[str, list] = {}
     for path in shard_paths(folders, task, split):
         try:
