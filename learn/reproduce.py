@@ -1,0 +1,479 @@
+"""`reproduce`: the paper's Figures 5, 6 and 7 as resumable sweeps of `train-mtl` runs.
+
+    $ reproduce fig5 --data data --out runs/fig5                  # the quick preset, 3 folds
+    $ reproduce all --data data --out runs/paper --preset paper   # every figure, for a GPU
+    $ reproduce fig7 --data data --out runs/fig7 --plan           # list the runs, train nothing
+
+Every run is `train-mtl`'s own ``run``, keyed by its full configuration and the data it
+reads: a sweep that is stopped continues where it stopped, and a run two points share (the
+50/50 mix is in Fig. 5 and Fig. 6) is trained once. The run folder is ``OUT/runs/KEY``.
+Each point is evaluated at the iteration its task's loss on the validation objects chose
+(training-split objects held out of training); the test split is read, never chosen on.
+
+OUT/runs.csv has one row per run and point it serves, OUT/summary.json the mean and 95%
+interval over folds of each point and the paired per-fold difference from the point's
+baseline (task-specific; r = 1; 100% of the evaluated task), and verdicts on the paper's
+claims; OUT/fig5.png, fig6.png, fig7.png draw them in the layout of the paper's figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import hashlib
+import json
+import logging
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+FIGURES = ("fig5", "fig6", "fig7")
+EVALUATED = ("grasp", "push")
+REGIMES = {"collected": 0.0, "paper": 0.075}  # share of successful grasps: as collected; the paper's 3K of 40K
+HEADLINE = {("grasp", "collected"): "grasp_error", ("grasp", "paper"): "grasp_balanced_error",
+            ("push", "collected"): "push_mse", ("push", "paper"): "push_mse"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    arch: str
+    folds: int
+    fig5_totals: tuple[int, ...]
+    fig6_totals: tuple[int, ...]
+    fig7_total: int
+    iters: tuple[tuple[int, int], ...]
+    """(total, iterations): every condition at one total trains this many iterations."""
+    eval_every: int
+    batch: int = 128
+    val_share: float = 0.1
+    val_max: int = 1000
+    left_out: str = ""
+    """What the preset leaves out of the paper's grids, and why."""
+
+    def iterations(self, total: int) -> int:
+        table = dict(self.iters)
+        if total in table:
+            return table[total]
+        raise ValueError(f"this preset has no iteration budget for a total of {total}")
+
+
+PRESETS = {
+    "smoke": Preset(arch="small", folds=1, fig5_totals=(16, 32), fig6_totals=(32,), fig7_total=32,
+                    iters=((16, 3), (32, 3)), eval_every=1, batch=8, val_share=0.2, val_max=16,
+                    left_out="two tiny points per figure, one fold: checks the machinery, measures nothing"),
+    "quick": Preset(arch="small", folds=3, fig5_totals=(1000, 2500, 5000, 10000), fig6_totals=(5000,),
+                    fig7_total=4000, iters=((1000, 600), (2500, 800), (4000, 700), (5000, 1000), (10000, 1200)),
+                    eval_every=100,
+                    left_out="Fig. 5's 20K point and Fig. 6's 20K total (over 2 hours per figure on 2 CPU cores)"),
+    "paper": Preset(arch="paper", folds=5, fig5_totals=(1000, 2500, 5000, 10000, 20000), fig6_totals=(5000, 20000),
+                    fig7_total=4000, iters=((1000, 10000), (2500, 10000), (4000, 10000), (5000, 10000),
+                                            (10000, 15000), (20000, 20000)),
+                    eval_every=500),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Point:
+    """One bar or marker of a figure: the evaluated task trained on ``counts`` at ``total``."""
+
+    figure: str
+    task: str
+    total: int
+    condition: str
+    counts: tuple[tuple[str, int], ...]
+    baseline: str | None
+    """The condition this one is compared with, fold by fold (None: it is the baseline)."""
+    ratio: float  # the evaluated task's share of the total
+
+    @property
+    def count(self) -> dict[str, int]:
+        return dict(self.counts)
+
+
+def _mix(total: int, shares: dict[str, float]) -> tuple[tuple[str, int], ...]:
+    return tuple((t, int(round(total * shares.get(t, 0.0)))) for t in ("grasp", "push", "poke"))
+
+
+def _label(shares: dict[str, float]) -> str:
+    return " + ".join(f"{100 * v:g}% {t}" for t, v in shares.items() if v)
+
+
+def _other(task: str) -> str:
+    return "push" if task == "grasp" else "grasp"
+
+
+FIG7_MIXES = ((1.0, 0.0, 0.0), (0.5, 0.5, 0.0), (0.5, 0.0, 0.5), (0.625, 0.25, 0.125), (0.625, 0.125, 0.25),
+              (0.5, 0.25, 0.25))  # (evaluated task, the other of grasp/push, poke), as in the paper's Fig. 7
+
+
+def points(figure: str, preset: Preset) -> list[Point]:
+    """The paper's grid of ``figure`` at ``preset``'s sizes."""
+    out = []
+    for task in EVALUATED:
+        other = _other(task)
+        if figure == "fig5":
+            for total in preset.fig5_totals:
+                out.append(Point(figure, task, total, "task-specific", _mix(total, {task: 1.0}), None, 1.0))
+                out.append(Point(figure, task, total, "50% grasp + 50% push", _mix(total, {task: 0.5, other: 0.5}),
+                                 "task-specific", 0.5))
+        elif figure == "fig6":
+            for total in preset.fig6_totals:
+                for r in (0.25, 0.5, 0.75, 1.0):
+                    out.append(Point(figure, task, total, f"r = {r:g}", _mix(total, {task: r, other: 1 - r}),
+                                     None if r == 1.0 else "r = 1", r))
+        elif figure == "fig7":
+            total = preset.fig7_total
+            for own, two, poke in FIG7_MIXES:
+                shares = {task: own, other: two, "poke": poke}
+                out.append(Point(figure, task, total, _label(shares), _mix(total, shares),
+                                 None if own == 1.0 else _label({task: 1.0}), own))
+        else:
+            raise ValueError(f"unknown figure {figure!r}; choose from {', '.join(FIGURES)} or all")
+    return out
+
+
+def data_fingerprint(folders: tuple[str, ...]) -> list:
+    """Names and sizes of the shards a run may read: a run is retrained when its data change."""
+    from learn.data import shard_paths
+
+    rows = []
+    for task in ("grasp", "push", "poke"):
+        for split in ("train", "test"):
+            rows += [[p.name, p.stat().st_size] for p in shard_paths(list(folders), task, split)]
+    return sorted(rows)
+
+
+def code_version() -> str:
+    """The package's version and, in a git checkout, its commit (``+dirty`` with local edits)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        v = version("pushgrasp")
+    except PackageNotFoundError:
+        v = "unknown"
+    root = Path(__file__).resolve().parent.parent
+    try:
+        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                                text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        return f"{v}+{commit}{'+dirty' if dirty else ''}"
+    except (OSError, subprocess.SubprocessError):
+        return v
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    figures: tuple[str, ...]
+    data: tuple[str, ...]
+    out: str
+    preset: str = "quick"
+    regime: str = "collected"
+    folds: int | None = None
+    """None: the preset's."""
+    threads: int = 0
+    device: str = "auto"
+
+    def __post_init__(self):
+        if self.preset not in PRESETS:
+            raise ValueError(f"--preset must be one of {', '.join(PRESETS)}, got {self.preset!r}")
+        if self.regime not in REGIMES:
+            raise ValueError(f"--regime must be one of {', '.join(REGIMES)}, got {self.regime!r}")
+        bad = [f for f in self.figures if f not in FIGURES]
+        if bad or not self.figures:
+            raise ValueError(f"unknown figure(s) {bad}; choose from {', '.join(FIGURES)} or all")
+        if self.folds is not None and self.folds < 1:
+            raise ValueError(f"--folds must be >= 1, got {self.folds}")
+
+    @property
+    def n_folds(self) -> int:
+        return self.folds or PRESETS[self.preset].folds
+
+
+def train_config(sweep: Sweep, counts: dict[str, int], fold: int):
+    """The TrainConfig of one run (its ``out`` left empty: the key decides it)."""
+    from learn.train import TrainConfig
+
+    p = PRESETS[sweep.preset]
+    total = sum(counts.values())
+    return TrainConfig(data=sweep.data, out="", n_grasp=counts["grasp"], n_push=counts["push"],
+                       n_poke=counts["poke"], arch=p.arch, iters=p.iterations(total), batch=p.batch,
+                       eval_every=p.eval_every, seed=fold, fold=fold, threads=sweep.threads, device=sweep.device,
+                       val_share=p.val_share, val_max=p.val_max,
+                       grasp_success_share=REGIMES[sweep.regime] if counts["grasp"] else 0.0)
+
+
+def run_key(cfg, fingerprint: list) -> str:
+    """A hash of everything that decides a run's result: its configuration less where it is
+    written and how many threads or which device computes it, and the data's shards."""
+    fields = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("out", "threads", "device", "data")}
+    blob = json.dumps({"config": fields, "data": fingerprint}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def plan(sweep: Sweep) -> list[tuple[Point, int, str, object]]:
+    """(point, fold, run key, TrainConfig) for every point of the sweep's figures and fold."""
+    fingerprint = data_fingerprint(sweep.data)
+    rows = []
+    for figure in sweep.figures:
+        for point in points(figure, PRESETS[sweep.preset]):
+            for fold in range(sweep.n_folds):
+                cfg = train_config(sweep, point.count, fold)
+                key = run_key(cfg, fingerprint)
+                rows.append((point, fold, key, dataclasses.replace(cfg, out=str(Path(sweep.out) / "runs" / key))))
+    return rows
+
+
+def check_sizes(rows) -> None:
+    """Raise DatasetError before any training when the data cannot serve the largest count of
+    a task in the sweep (reads through learn.data's cache: call inside ``cached()``)."""
+    from learn.train import load_training_data
+
+    for task in ("grasp", "push", "poke"):
+        largest = max((cfg for *_, cfg in rows), key=lambda c: c.counts[task], default=None)
+        if largest is not None and largest.counts[task]:
+            load_training_data(dataclasses.replace(largest, **{f"n_{t}": 0 for t in ("grasp", "push", "poke")
+                                                              if t != task}))
+
+
+def _done(run_dir: Path) -> dict | None:
+    """The metrics of a finished run (metrics.json is written last, atomically), else None."""
+    f = run_dir / "metrics.json"
+    return json.loads(f.read_text()) if f.is_file() else None
+
+
+def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
+    """Train every run of the sweep that has not finished (at most ``stop_after`` of them),
+    then write runs.csv, summary.json and the figures from every finished run."""
+    from tqdm import tqdm
+
+    from learn.data import cached
+    from learn.train import run
+
+    rows = plan(sweep)
+    todo = {}
+    for _, _, key, cfg in rows:
+        if key not in todo and _done(Path(cfg.out)) is None:
+            todo[key] = cfg
+    out = Path(sweep.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep.json").write_text(json.dumps(dataclasses.asdict(sweep) | {"code_version": code_version()},
+                                               indent=1))
+    unique = len({key for _, _, key, _ in rows})
+    print(f"reproduce: {len(rows)} points x folds on {unique} runs; {unique - len(todo)} already done, "
+          f"{len(todo)} to train -> {out}", file=sys.stderr)
+    trained = 0
+    with cached():
+        check_sizes(rows)
+        bar = tqdm(list(todo.items()), desc="reproduce", unit="run", mininterval=0 if sys.stderr.isatty() else 60)
+        for key, cfg in bar:
+            if stop_after is not None and trained >= stop_after:
+                break
+            bar.set_postfix_str(f"{cfg.n_grasp}/{cfg.n_push}/{cfg.n_poke} fold {cfg.fold}")
+            run_dir = Path(cfg.out)
+            run_dir.mkdir(parents=True, exist_ok=True)
+            (run_dir / "key.json").write_text(json.dumps({"key": key, "code_version": code_version()}))
+            run(cfg)
+            trained += 1
+    return write_results(sweep, rows)
+
+
+def _selected(metrics: dict, task: str) -> dict:
+    """The evaluated task's figures at the iteration its validation loss chose (the last
+    iteration's when the run had no validation set)."""
+    chosen = metrics.get("selected", {}).get(task)
+    if chosen:
+        return {k: v for k, v in chosen.items() if not k.startswith("val_") and k != "iteration"} | {
+            "selected_iteration": chosen["iteration"]}
+    return {k: v for k, v in metrics.items() if k.startswith(task) and isinstance(v, float)} | {
+        "selected_iteration": metrics["iterations"]}
+
+
+RUN_COLUMNS = ["figure", "task", "regime", "total", "condition", "n_grasp", "n_push", "n_poke", "fold", "seed",
+               "preset", "iterations", "selected_iteration", "run", "code_version"]
+
+
+def collect_rows(sweep: Sweep, rows) -> list[dict]:
+    """runs.csv's rows for every finished run: the point, the run, and its figures."""
+    out = []
+    for point, fold, key, cfg in rows:
+        m = _done(Path(cfg.out))
+        if m is None:
+            continue
+        version = json.loads((Path(cfg.out) / "key.json").read_text()).get("code_version", "") \
+            if (Path(cfg.out) / "key.json").is_file() else ""
+        row = {"figure": point.figure, "task": point.task, "regime": sweep.regime, "total": point.total,
+               "condition": point.condition, **{f"n_{t}": n for t, n in point.counts}, "fold": fold,
+               "seed": cfg.seed, "preset": sweep.preset, "iterations": cfg.iters, "run": key,
+               "code_version": version}
+        row |= _selected(m, point.task)
+        for k, v in m.items():  # the ceilings are the run's; the rest are its last iteration's
+            if isinstance(v, float) and not k.startswith("val_") and k != "seconds":
+                row[k if "_ceiling" in k or "_mean" in k and k.endswith(("mean", "mean_m")) else f"last_{k}"] = v
+        row["seconds"] = m["seconds"]
+        out.append(row)
+    return out
+
+
+T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)  # Student's t, 97.5%, df 1..10
+
+
+def interval(values: list[float]) -> dict:
+    """Mean and 95% t-interval over folds (no interval from one fold)."""
+    n = len(values)
+    mean = sum(values) / n
+    if n < 2:
+        return {"mean": mean, "ci95": [None, None], "n": n}
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+    half = (T975[n - 2] if n - 1 <= len(T975) else 1.96) * sd / math.sqrt(n)
+    return {"mean": mean, "ci95": [mean - half, mean + half], "n": n}
+
+
+def summarise(sweep: Sweep, table: list[dict]) -> dict:
+    """Per point: the headline figure's mean and interval over folds, and the per-fold paired
+    difference from its baseline (negative: lower error than the baseline)."""
+    points_out = []
+    keyed = {}
+    for r in table:
+        keyed.setdefault((r["figure"], r["task"], r["total"], r["condition"]), {})[r["fold"]] = r
+    for (figure, task, total, condition), folds in keyed.items():
+        metric = HEADLINE[(task, sweep.regime)]
+        first = next(iter(folds.values()))
+        point = {"figure": figure, "task": task, "total": total, "condition": condition, "metric": metric,
+                 "counts": {t: first[f"n_{t}"] for t in ("grasp", "push", "poke")}, "folds": sorted(folds),
+                 **interval([r[metric] for r in folds.values()])}
+        for extra in ("grasp_error", "grasp_balanced_error", "grasp_auc", "push_mse_m"):
+            if all(extra in r for r in folds.values()) and extra != metric:
+                point[extra] = interval([r[extra] for r in folds.values()])["mean"]
+        baseline = _baseline_of(figure, task, condition)
+        if baseline:
+            base = keyed.get((figure, task, total, baseline), {})
+            common = sorted(set(folds) & set(base))
+            if common:
+                diffs = [folds[f][metric] - base[f][metric] for f in common]
+                point["paired"] = {"baseline": baseline, **interval(diffs), "per_fold": diffs}
+        points_out.append(point)
+    return {"preset": sweep.preset, "regime": sweep.regime, "headline": {t: HEADLINE[(t, sweep.regime)] for t in
+                                                                            EVALUATED},
+            "left_out": PRESETS[sweep.preset].left_out, "points": points_out, "verdicts": verdicts(points_out)}
+
+
+def _baseline_of(figure: str, task: str, condition: str) -> str | None:
+    for p in points(figure, PRESETS["smoke"]):  # the baseline of a condition does not depend on sizes
+        if p.task == task and p.condition == condition:
+            return p.baseline
+    return None
+
+
+def _verdict(paired: dict | None) -> str:
+    """'holds' when the whole interval of the paired difference lies below 0 (lower error),
+    'reversed' when it lies above 0, else 'not resolved'."""
+    if not paired or paired["ci95"][0] is None:
+        return "not resolved"
+    lo, hi = paired["ci95"]
+    return "holds" if hi < 0 else ("reversed" if lo > 0 else "not resolved")
+
+
+def verdicts(pts: list[dict]) -> list[dict]:
+    """The paper's claims, each judged on the paired differences over folds."""
+    by = {(p["figure"], p["task"], p["total"], p["condition"]): p for p in pts}
+    out = []
+    for p in pts:
+        if p["figure"] == "fig5" and "paired" in p:
+            out.append({"claim": f"replacing 50% of the {p['task']} data with {_other(p['task'])} data lowers "
+                                 f"{p['task']} error at N = {p['total']}",
+                        "verdict": _verdict(p["paired"]), "difference": p["paired"]["mean"],
+                        "ci95": p["paired"]["ci95"], "folds": p["paired"]["n"]})
+    for task, best in (("grasp", "r = 0.5"), ("push", "r = 0.75")):
+        for total in sorted({p["total"] for p in pts if p["figure"] == "fig6" and p["task"] == task}):
+            cands = [p for p in pts if p["figure"] == "fig6" and p["task"] == task and p["total"] == total]
+            if len(cands) < 2 or (p := by.get(("fig6", task, total, best))) is None:
+                continue
+            lowest = min(cands, key=lambda c: c["mean"])["condition"]
+            out.append({"claim": f"{best} is the best ratio for {task} at N = {total} (lower error than r = 1)",
+                        "verdict": _verdict(p.get("paired")), "lowest_mean": lowest,
+                        "difference": p.get("paired", {}).get("mean"), "ci95": p.get("paired", {}).get("ci95"),
+                        "folds": p.get("paired", {}).get("n")})
+    for task in EVALUATED:
+        mixes = {p["condition"]: p for p in pts if p["figure"] == "fig7" and p["task"] == task}
+        if not mixes:
+            continue
+        two = [c for c in mixes if c.count("+") == 1]
+        three = [c for c in mixes if c.count("+") == 2]
+        for c in three:
+            if "paired" in mixes[c]:
+                out.append({"claim": f"{c} lowers {task} error against 100% {task} at N = {mixes[c]['total']}",
+                            "verdict": _verdict(mixes[c]["paired"]), "difference": mixes[c]["paired"]["mean"],
+                            "ci95": mixes[c]["paired"]["ci95"], "folds": mixes[c]["paired"]["n"]})
+        if two and three:
+            best2 = min(two, key=lambda c: mixes[c]["mean"])
+            best3 = min(three, key=lambda c: mixes[c]["mean"])
+            out.append({"claim": f"the best three-task mix beats the best two-task mix on {task} "
+                                 f"(paper, grasping at 4K: 28% -> 26%)",
+                        "best_two": [best2, mixes[best2]["mean"]], "best_three": [best3, mixes[best3]["mean"]],
+                        "verdict": "not a paired test: both are chosen on the test figures, as in the paper"})
+    return out
+
+
+def write_results(sweep: Sweep, rows) -> list[dict]:
+    out = Path(sweep.out)
+    table = collect_rows(sweep, rows)
+    columns = RUN_COLUMNS + sorted({k for r in table for k in r} - set(RUN_COLUMNS))
+    with open(out / "runs.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=columns)
+        w.writeheader()
+        w.writerows(table)
+    if not table:
+        return table
+    summary = summarise(sweep, table)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    from learn.plots import draw_figures
+
+    draw_figures(summary, out)
+    return table
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="reproduce", description=__doc__.split("\n\n")[0])
+    p.add_argument("figure", help="fig5, fig6, fig7 or all")
+    p.add_argument("--data", nargs="+", required=True, help="shard folders (grasp, push and poke, train and test)")
+    p.add_argument("--out", required=True, help="sweep folder; run again with the same --out to continue")
+    p.add_argument("--preset", default="quick", help="smoke, quick (the small net, CPU) or paper (a GPU)")
+    p.add_argument("--regime", default="collected",
+                   help="grasp classes as collected, or 'paper': successes subsampled to 7.5%% (headline: "
+                        "balanced error)")
+    p.add_argument("--folds", type=int, default=None, help="default: the preset's")
+    p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--device", default="auto")
+    p.add_argument("--plan", action="store_true", help="list the runs and what is done; train nothing")
+    a = p.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    from learn.data import DatasetError
+
+    try:
+        sweep = Sweep(figures=FIGURES if a.figure == "all" else (a.figure,), data=tuple(a.data), out=a.out,
+                      preset=a.preset, regime=a.regime, folds=a.folds, threads=a.threads, device=a.device)
+        if a.plan:
+            rows = plan(sweep)
+            seen = set()
+            for point, fold, key, cfg in rows:
+                state = "done" if _done(Path(cfg.out)) else ("shared" if key in seen else "to train")
+                seen.add(key)
+                print(f"{point.figure} {point.task:5s} N={point.total:<6d} {point.condition:38s} fold {fold} "
+                      f"{cfg.iters:6d} it  {key}  {state}")
+            return 0
+        table = execute(sweep)
+    except (ValueError, FileNotFoundError, DatasetError) as err:
+        print(f"reproduce: error: {err}", file=sys.stderr)
+        return 2
+    print(f"reproduce: {len(table)} rows -> {Path(a.out) / 'runs.csv'}, summary.json, "
+          f"{', '.join(f + '.png' for f in sweep.figures)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
