@@ -1,0 +1,183 @@
+"""reproduce: the paper's grids, run keys, resuming, the summary's statistics, and the smoke
+preset end to end."""
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from collect.cli import main as collect
+from learn import reproduce as R
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    d = tmp_path_factory.mktemp("data")
+    for task, n in (("grasp", 60), ("push", 60), ("poke", 40)):
+        for split in ("train", "test"):
+            assert collect(["--task", task, "--n", str(n), "--out", str(d), "--split", split, "--workers", "2"]) == 0
+    return d
+
+
+def test_grids_are_the_papers():
+    quick = R.PRESETS["quick"]
+    fig5 = R.points("fig5", quick)
+    assert len(fig5) == 2 * 2 * len(quick.fig5_totals)
+    for p in fig5:
+        assert sum(p.count.values()) == p.total and p.count["poke"] == 0
+        if p.condition == "task-specific":
+            assert p.count[p.task] == p.total and p.baseline is None
+        else:
+            assert p.count["grasp"] == p.count["push"] == p.total // 2 and p.baseline == "task-specific"
+    fig6 = R.points("fig6", quick)
+    assert sorted({p.ratio for p in fig6}) == [0.25, 0.5, 0.75, 1.0]
+    assert all(p.count[p.task] == round(p.ratio * p.total) for p in fig6)
+    fig7 = [p for p in R.points("fig7", quick) if p.task == "grasp"]
+    assert [p.condition for p in fig7] == ["100% grasp", "50% grasp + 50% push", "50% grasp + 50% poke",
+                                           "62.5% grasp + 25% push + 12.5% poke",
+                                           "62.5% grasp + 12.5% push + 25% poke",
+                                           "50% grasp + 25% push + 25% poke"]
+    assert all(sum(p.count.values()) == 4000 for p in fig7)
+    assert fig7[3].count == {"grasp": 2500, "push": 1000, "poke": 500}
+    with pytest.raises(ValueError, match="unknown figure"):
+        R.points("fig8", quick)
+
+
+def test_every_condition_at_a_total_has_one_iteration_budget():
+    for preset in R.PRESETS.values():
+        for figure in R.FIGURES:
+            by_total = {}
+            for p in R.points(figure, preset):
+                by_total.setdefault(p.total, set()).add(preset.iterations(p.total))
+            assert all(len(v) == 1 for v in by_total.values())
+
+
+def test_run_key_ignores_where_and_how_fast(data, tmp_path):
+    import dataclasses
+
+    sweep = R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path), preset="smoke")
+    cfg = R.train_config(sweep, {"grasp": 8, "push": 8, "poke": 0}, 0)
+    fp = R.data_fingerprint(sweep.data)
+    key = R.run_key(cfg, fp)
+    assert R.run_key(dataclasses.replace(cfg, out="elsewhere", threads=1, device="cpu"), fp) == key
+    assert R.run_key(dataclasses.replace(cfg, seed=1), fp) != key
+    assert R.run_key(dataclasses.replace(cfg, n_grasp=9), fp) != key
+    assert R.run_key(cfg, fp + [["extra.h5", 1]]) != key
+    keys = {(p.task, p.condition): k for p, fold, k, _ in R.plan(sweep) if p.total == 32}
+    assert keys[("grasp", "50% grasp + 50% push")] == keys[("push", "50% grasp + 50% push")]  # trained once
+    assert keys[("grasp", "task-specific")] != keys[("push", "task-specific")]
+
+
+def test_interval_and_verdicts():
+    r = R.interval([1.0, 2.0, 3.0])
+    assert r["mean"] == 2.0 and r["n"] == 3
+    assert r["ci95"] == pytest.approx([2 - 4.303 / math.sqrt(3), 2 + 4.303 / math.sqrt(3)])
+    assert R.interval([5.0])["ci95"] == [None, None]
+    assert R._verdict({"ci95": [-0.03, -0.01]}) == "holds"
+    assert R._verdict({"ci95": [0.01, 0.02]}) == "reversed"
+    assert R._verdict({"ci95": [-0.01, 0.02]}) == "not resolved"
+    assert R._verdict({"ci95": [None, None]}) == "not resolved"
+
+
+def test_bad_sweeps_are_refused(data, tmp_path, capsys):
+    assert R.main(["fig5", "--data", str(data), "--out", str(tmp_path), "--preset", "huge"]) == 2
+    assert "--preset" in capsys.readouterr().err
+    assert R.main(["fig9", "--data", str(data), "--out", str(tmp_path), "--preset", "smoke"]) == 2
+    # the quick preset asks for 10,000 grasps: refused before anything trains
+    assert R.main(["fig5", "--data", str(data), "--out", str(tmp_path / "q")]) == 2
+    assert "asks for more grasp examples" in capsys.readouterr().err
+    assert not list((tmp_path / "q").glob("runs/*/metrics.json"))
+
+
+def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
+    out = tmp_path / "sweep"
+    sweep = R.Sweep(figures=R.FIGURES, data=(str(data),), out=str(out), preset="smoke")
+    rows = R.plan(sweep)
+    unique = {k for *_, k, _ in rows}
+    table = R.execute(sweep, stop_after=5)  # a sweep stopped after 5 runs
+    assert len(list(out.glob("runs/*/metrics.json"))) == 5
+    assert 0 < len(table) < len(rows)
+
+    trained = []
+    import learn.train
+
+    real = learn.train.run
+    monkeypatch.setattr(learn.train, "run", lambda cfg: trained.append(cfg.out) or real(cfg))
+    table = R.execute(sweep)  # continues: only the runs not yet finished
+    assert len(trained) == len(unique) - 5 and len(set(trained)) == len(trained)
+    assert len(table) == len(rows)
+    trained.clear()
+    R.execute(sweep)
+    assert trained == []  # nothing trains twice
+
+    with open(out / "runs.csv") as f:
+        csv_rows = list(csv.DictReader(f))
+    assert len(csv_rows) == len(rows)
+    first = csv_rows[0]
+    assert {"figure", "task", "total", "n_grasp", "n_push", "n_poke", "fold", "seed", "preset", "code_version",
+            "selected_iteration", "grasp_error", "grasp_balanced_error", "grasp_auc"} <= first.keys()
+    assert first["code_version"].startswith("0.")
+    summary = json.loads((out / "summary.json").read_text())
+    pts = summary["points"]
+    assert len(pts) == len({(r["figure"], r["task"], r["total"], r["condition"]) for r in csv_rows})
+    multi = next(p for p in pts if p["figure"] == "fig5" and p["condition"] != "task-specific")
+    base = next(p for p in pts if p["figure"] == "fig5" and p["condition"] == "task-specific"
+                and p["task"] == multi["task"] and p["total"] == multi["total"])
+    assert multi["paired"]["per_fold"] == pytest.approx([multi["mean"] - base["mean"]])  # one fold
+    assert any(v["claim"].startswith("replacing 50%") for v in summary["verdicts"])
+    for f in ("fig5.png", "fig6.png", "fig7.png"):
+        assert (out / f).stat().st_size > 10_000
+
+
+def test_the_reported_iteration_is_the_validation_choice(data, tmp_path):
+    from learn.train import TrainConfig, run
+
+    m = run(TrainConfig(data=(str(data),), out=str(tmp_path), n_grasp=24, n_push=20, iters=6, batch=8,
+                        eval_every=1, val_share=0.3, val_max=50))
+    with open(tmp_path / "metrics.csv") as f:
+        log = list(csv.DictReader(f))
+    for task, score in (("grasp", "val_grasp_loss"), ("push", "val_push_mse")):
+        best = min(log, key=lambda r: float(r[score]))
+        chosen = m["selected"][task]
+        assert chosen["iteration"] == int(best["iteration"])
+        assert chosen[f"{task}_mse" if task == "push" else "grasp_error"] == pytest.approx(
+            float(best[f"{task}_mse" if task == "push" else "grasp_error"]))
+        assert (tmp_path / f"model-{task}.safetensors").is_file()
+    assert m["val_counts"]["grasp"] > 0
+
+
+def test_validation_objects_depend_on_the_object_alone():
+    from learn.train import held_out
+
+    ids = np.array([f"proc_{i:04d}".encode() for i in range(400)])
+    mask = held_out(ids, 0.1)
+    assert 0.05 < mask.mean() < 0.15
+    shuffled = np.random.default_rng(0).permutation(len(ids))
+    np.testing.assert_array_equal(held_out(ids[shuffled], 0.1), mask[shuffled])
+    repeated = np.repeat(ids[:50], 3)
+    np.testing.assert_array_equal(held_out(repeated, 0.1), np.repeat(mask[:50], 3))  # all rows of an object
+    assert not held_out(ids, 0.0).any()
+
+
+def test_the_papers_class_regime():
+    from learn.train import rare_successes
+
+    success = np.random.default_rng(1).random(4000) < 0.52
+    keep = rare_successes(success, 0.075, 0)
+    assert set(np.flatnonzero(~success)) <= set(keep)
+    assert success[keep].mean() == pytest.approx(0.075, abs=0.002)
+    np.testing.assert_array_equal(keep, rare_successes(success, 0.075, 0))
+    assert not np.array_equal(keep, rare_successes(success, 0.075, 1))
+
+
+def test_each_preset_carries_its_recipe(data, tmp_path):
+    from learn.train import RECIPES, TrainConfig
+
+    cfg = TrainConfig(data=(str(data),), out=str(tmp_path), n_grasp=4)
+    assert (cfg.lr, cfg.head_norm) == (RECIPES["small"]["lr"], RECIPES["small"]["head_norm"])
+    cfg = TrainConfig(data=(str(data),), out=str(tmp_path), n_grasp=4, lr=0.0002, head_norm=False)
+    assert (cfg.lr, cfg.head_norm) == (0.0002, False)
+    with pytest.raises(ValueError, match="--lr"):
+        TrainConfig(data=(str(data),), out=str(tmp_path), n_grasp=4, lr=-1.0)
