@@ -1,13 +1,13 @@
 """Does grasp training leave the coin-flip plateau early, on every seed? Prints one row per size.
 
-    $ .venv/bin/python benchmarks/plateau.py --data data --sizes 1000 5000 40000 --seeds 10 \\
-          --iters 2000 [--lr 0.0002] [--warmup 200] [--arch small]
+    $ .venv/bin/python benchmarks/plateau.py --data data --sizes 1000 5000 35000 --seeds 10 \\
+          --iters 2000 [--no-head-norm --lr 0.0002] [--warmup 200] [--arch small]
 
 Each run is ``train-mtl``'s own ``run`` on N training grasps (fold and seed = the run's
 index), stopped after the first 10% of an ``--iters`` schedule: warm-up and learning-rate
 steps count iterations, so these are exactly the first 10% of the longer run. At that point
-it reports the grasp AUC on the validation objects (training-split objects held out; the test
-split with --val-share 0) (left the plateau: AUC >= 0.65) and, to see why a run stays, the
+it reports the grasp AUC on the validation objects (training-split objects held out) and on
+the test split (left the plateau: AUC >= 0.65), and, to see why a run stays, the
 share of the grasp head's hidden ReLUs that never fire on 512 test patches.
 """
 
@@ -68,21 +68,26 @@ def main() -> None:
         extra["head_norm"] = a.head_norm
     which = "val_grasp_auc" if a.val_share else "grasp_auc"
     print(f"arch {a.arch}, {extra or 'preset defaults'}, {which} at iteration {first} of {a.iters}")
-    print("| grasps | runs | AUC >= 0.65 | AUC min / median / max | dead head units, median |")
-    print("| --- | --- | --- | --- | --- |")
+    names = [which, "grasp_auc"] if which != "grasp_auc" else [which]
+    print("| grasps | runs | " + " | ".join(f"{n} >= 0.65 | {n} min / median / max" for n in names)
+          + " | dead head units, median |")
+    print("| --- | --- | " + " | ".join("--- | ---" for _ in names) + " | --- |")
     with cached():  # every run draws from the same arrays: read each shard folder once
         for size in a.sizes:
-            aucs, dead = [], []
+            aucs, dead = {n: [] for n in names}, []
             for seed in range(a.seeds):
                 with tempfile.TemporaryDirectory() as out:
                     m = run(TrainConfig(data=tuple(a.data), out=out, n_grasp=size, arch=a.arch, iters=first,
                                         eval_every=first, seed=seed, fold=seed, threads=a.threads,
                                         val_share=a.val_share, **extra))
-                    aucs.append(m[which])
+                    for n in names:
+                        aucs[n].append(m[n])
                     dead.append(dead_share(Path(out), patches))
-            aucs = np.array(aucs)
-            print(f"| {size} | {len(aucs)} | {(aucs >= LEFT).sum()} | {aucs.min():.3f} / {np.median(aucs):.3f} / "
-                  f"{aucs.max():.3f} | {np.median(dead):.2f} |", flush=True)
+            cells = []
+            for n in names:
+                a = np.array(aucs[n])
+                cells.append(f"{(a >= LEFT).sum()} | {a.min():.3f} / {np.median(a):.3f} / {a.max():.3f}")
+            print(f"| {size} | {len(dead)} | " + " | ".join(cells) + f" | {np.median(dead):.2f} |", flush=True)
 
 
 if __name__ == "__main__":

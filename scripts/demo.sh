@@ -15,9 +15,7 @@ $B/collect --task push --n 300 --out "$OUT/data" --split test
 $B/collect --task poke --n 800 --out "$OUT/data"
 $B/collect --task poke --n 200 --out "$OUT/data" --split test
 # Fewer pokes than episodes: about 1 poke in 15 finds no spot to press and is discarded.
-# lr 0.0002, not the paper's 0.002: at 0.002 the small model's training loss does not fall
-# from scratch here (docs/results.md).
 $B/train-mtl --data "$OUT/data" --n-grasp 7500 --n-push 1400 --n-poke 700 --arch small --iters 1200 \
-  --lr 0.0002 --eval-every 200 --out "$OUT/run"
+  --eval-every 200 --out "$OUT/run"
 $B/evaluate-in-sim --checkpoint "$OUT/run" --task all --episodes 100 --out "$OUT/eval"
 echo "results: $OUT/eval/results.json, plots: $OUT/eval/results.png and objects_grasp.png, rollouts: $OUT/eval/rollouts_*.png"

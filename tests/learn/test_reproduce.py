@@ -130,6 +130,16 @@ def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
     for f in ("fig5.png", "fig6.png", "fig7.png"):
         assert (out / f).stat().st_size > 10_000
 
+    from evaluate.mixes import main as mixes
+
+    assert mixes(["--sweep", str(out), "--total", "32", "--episodes", "3"]) == 0
+    report = json.loads((out / "closed-loop-shipped-test.json").read_text())
+    assert set(report["conditions"]) == {"task-specific", "50% grasp + 50% push"}
+    lead = report["conditions"]["50% grasp + 50% push"]["lead"]
+    ts, mt = (report["conditions"][c]["success_rate"] for c in ("task-specific", "50% grasp + 50% push"))
+    assert lead["difference"] == pytest.approx(mt - ts) and report["conditions"]["task-specific"]["trials"] == 3
+    assert mixes(["--sweep", str(out), "--total", "999", "--episodes", "3"]) == 2
+
 
 def test_the_reported_iteration_is_the_validation_choice(data, tmp_path):
     from learn.train import TrainConfig, run
@@ -181,3 +191,24 @@ def test_each_preset_carries_its_recipe(data, tmp_path):
     assert (cfg.lr, cfg.head_norm) == (0.0002, False)
     with pytest.raises(ValueError, match="--lr"):
         TrainConfig(data=(str(data),), out=str(tmp_path), n_grasp=4, lr=-1.0)
+
+
+def test_cpu_training_repeats_bit_for_bit(data, tmp_path):
+    """Two runs with the same seed and thread count give the same weights and the same log."""
+    from safetensors.torch import load_file
+
+    from learn.train import TrainConfig, run
+
+    for name in ("a", "b"):
+        run(TrainConfig(data=(str(data),), out=str(tmp_path / name), n_grasp=24, n_push=20, n_poke=12, iters=12,
+                        batch=8, eval_every=4, threads=2, device="cpu", seed=3, fold=1))
+    a, b = (load_file(str(tmp_path / n / "model.safetensors")) for n in ("a", "b"))
+    assert a.keys() == b.keys() and all(torch_equal(a[k], b[k]) for k in a)
+    strip = [line.rsplit(",", 1)[0] for line in (tmp_path / "a" / "metrics.csv").read_text().splitlines()]
+    assert strip == [line.rsplit(",", 1)[0] for line in (tmp_path / "b" / "metrics.csv").read_text().splitlines()]
+
+
+def torch_equal(x, y) -> bool:
+    import torch
+
+    return torch.equal(x, y)
