@@ -34,6 +34,7 @@ log = logging.getLogger(__name__)
 FIGURES = ("fig5", "fig6", "fig7")
 EVALUATED = ("grasp", "push")
 REGIMES = {"collected": 0.0, "paper": 0.075}  # share of successful grasps: as collected; the paper's 3K of 40K
+CPU_IMAGES_PER_S = {"small": 1400, "paper": 73}  # train-mtl on 2 CPU cores, evaluation included (docs/benchmarks.md)
 HEADLINE = {("grasp", "collected"): "grasp_error", ("grasp", "paper"): "grasp_balanced_error",
             ("push", "collected"): "push_mse", ("push", "paper"): "push_mse"}
 
@@ -437,6 +438,26 @@ def write_results(sweep: Sweep, rows) -> list[dict]:
     return table
 
 
+def images(cfg) -> int:
+    """Images through the shared tower in a run: 128 per task per iteration, 2 x 128 for push."""
+    return cfg.iters * cfg.batch * ((cfg.n_grasp > 0) + 2 * (cfg.n_push > 0) + (cfg.n_poke > 0))
+
+
+def print_plan(sweep: Sweep, rows) -> None:
+    seen, todo = set(), {}
+    for point, fold, key, cfg in rows:
+        state = "done" if _done(Path(cfg.out)) else ("shared" if key in seen else "to train")
+        if state == "to train":
+            todo[key] = cfg
+        seen.add(key)
+        print(f"{point.figure} {point.task:5s} N={point.total:<6d} {point.condition:38s} fold {fold} "
+              f"{cfg.iters:6d} it  {key}  {state}")
+    n = sum(images(c) for c in todo.values())
+    arch = PRESETS[sweep.preset].arch
+    print(f"{len(seen)} runs, {len(todo)} to train: {n / 1e6:.1f} M images through the tower, about "
+          f"{n / CPU_IMAGES_PER_S[arch] / 3600:.1f} h on 2 CPU cores at {CPU_IMAGES_PER_S[arch]} images/s")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="reproduce", description=__doc__.split("\n\n")[0])
     p.add_argument("figure", help="fig5, fig6, fig7 or all")
@@ -459,12 +480,7 @@ def main(argv: list[str] | None = None) -> int:
                       preset=a.preset, regime=a.regime, folds=a.folds, threads=a.threads, device=a.device)
         if a.plan:
             rows = plan(sweep)
-            seen = set()
-            for point, fold, key, cfg in rows:
-                state = "done" if _done(Path(cfg.out)) else ("shared" if key in seen else "to train")
-                seen.add(key)
-                print(f"{point.figure} {point.task:5s} N={point.total:<6d} {point.condition:38s} fold {fold} "
-                      f"{cfg.iters:6d} it  {key}  {state}")
+            print_plan(sweep, rows)
             return 0
         table = execute(sweep)
     except (ValueError, FileNotFoundError, DatasetError) as err:
