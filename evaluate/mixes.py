@@ -5,7 +5,7 @@ test split's labels also grasp more in the simulator?
 
 For every fold, the task-specific grasp model and the 50% grasp + 50% push model of Fig. 5
 at ``--total`` (and, with ``--fig7``, every Fig. 7 grasp mix), each the checkpoint its
-validation loss chose, grasp on the same seeded episodes. It prints, per model and pooled
+validation AUC chose, grasp on the same seeded episodes. It prints, per model and pooled
 over folds, the success rate with its Wilson interval, and each mix's lead over the
 task-specific model: per fold with McNemar's p, and pooled with a 95% interval that
 resamples objects (their episodes together). Results go to SWEEP/closed-loop-OBJECTS.json.
@@ -21,7 +21,7 @@ from pathlib import Path
 
 
 def models(sweep: Path, total: int, fig7: bool) -> dict[str, dict[int, Path]]:
-    """condition -> fold -> the grasp checkpoint its validation loss chose, from runs.csv."""
+    """condition -> fold -> the grasp checkpoint its validation AUC chose, from runs.csv."""
     out: dict[str, dict[int, Path]] = {}
     with open(sweep / "runs.csv") as f:
         for r in csv.DictReader(f):

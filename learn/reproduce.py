@@ -7,8 +7,9 @@
 Every run is `train-mtl`'s own ``run``, keyed by its full configuration and the data it
 reads: a sweep that is stopped continues where it stopped, and a run two points share (the
 50/50 mix is in Fig. 5 and Fig. 6) is trained once. The run folder is ``OUT/runs/KEY``.
-Each point is evaluated at the iteration its task's loss on the validation objects chose
-(training-split objects held out of training); the test split is read, never chosen on.
+Each point is evaluated at the iteration its task's figure on the validation objects chose
+(grasp AUC, push MSE; the objects are training-split objects held out of training): the
+test split is read, never chosen on.
 
 OUT/runs.csv has one row per run and point it serves, OUT/summary.json the mean and 95%
 interval over folds of each point and the paired per-fold difference from the point's
@@ -284,7 +285,7 @@ def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
 
 
 def _selected(metrics: dict, task: str) -> dict:
-    """The evaluated task's figures at the iteration its validation loss chose (the last
+    """The evaluated task's figures at the iteration its validation figure chose (the last
     iteration's when the run had no validation set)."""
     chosen = metrics.get("selected", {}).get(task)
     if chosen:

@@ -85,9 +85,10 @@ class TrainConfig:
     be read from them."""
     val_share: float = 0.0
     """Share of the training-split objects held out of training as a validation set (chosen by
-    a hash of the object's id: the same objects for every task, fold and seed). Each task's
-    validation loss then chooses the iteration whose test figures are reported for it
-    (metrics.json ``selected``); 0: no validation set, the last iteration is reported."""
+    a hash of the object's id: the same objects for every task, fold and seed). A validation
+    figure of each task (SELECT_BY: grasp AUC, push and poke MSE) then chooses the iteration
+    whose test figures are reported for it (metrics.json ``selected``); 0: no validation set,
+    the last iteration is reported."""
     val_max: int = 1000
     """At most this many validation examples per task (a fixed draw), to keep evaluation cheap."""
     grasp_success_share: float = 0.0
@@ -252,7 +253,11 @@ def load_training_data(cfg: TrainConfig) -> tuple[dict, dict, dict]:
 
 
 HEAD_INPUTS = {"grasp": ("images",), "push": ("begin", "end"), "poke": ("images",)}
-SELECT_BY = {"grasp": "grasp_loss", "push": "push_mse", "poke": "poke_mse"}  # validation figure, lower is better
+# The validation figure that chooses each task's reported iteration, and its sign (+1: higher is
+# better). Grasping is chosen by AUC, not cross-entropy: on held-out objects the cross-entropy
+# rises from the first few hundred iterations, as the head grows confident, while the error
+# and AUC still improve (docs/results.md, "Choosing the iteration").
+SELECT_BY = {"grasp": ("grasp_auc", 1), "push": ("push_mse", -1), "poke": ("poke_mse", -1)}
 
 
 def _batch(arrays: dict, idx: np.ndarray, task: str, g: np.ndarray | None) -> dict:
@@ -423,7 +428,7 @@ def run(cfg: TrainConfig) -> dict:
                "poke_mse", "poke_mse_slope", "poke_mse_intercept"]
     columns = ["iteration", "lr", "loss", "loss_grasp", "loss_push", "loss_poke", *figures,
                *(f"val_{k}" for k in figures if val), "seconds"]
-    selected: dict = {}  # task -> the iteration its validation loss chose, with its figures
+    selected: dict = {}  # task -> the iteration its validation figure chose, with its test figures
     csv_file = open(out / "metrics.csv", "w", newline="")
     log_csv = csv.DictWriter(csv_file, fieldnames=columns)
     log_csv.writeheader()
@@ -455,9 +460,10 @@ def run(cfg: TrainConfig) -> dict:
                     val_metrics = {f"val_{k}": v for k, v in scores.items()}
                     row |= val_metrics
                     for task in val:
-                        score = scores[SELECT_BY[task]]
-                        if task not in selected or score < selected[task][f"val_{SELECT_BY[task]}"]:
-                            selected[task] = {"iteration": it, f"val_{SELECT_BY[task]}": score,
+                        name, sign = SELECT_BY[task]
+                        score = scores[name]
+                        if task not in selected or sign * score > sign * selected[task][f"val_{name}"]:
+                            selected[task] = {"iteration": it, f"val_{name}": score,
                                               **{k: v for k, v in metrics.items() if k.startswith(task)}}
                             checkpoint.save(out / f"model-{task}.safetensors", net, norm,
                                             extra={"counts": cfg.counts, "iteration": it, "selected_by": task})

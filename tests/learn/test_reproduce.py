@@ -148,8 +148,8 @@ def test_the_reported_iteration_is_the_validation_choice(data, tmp_path):
                         eval_every=1, val_share=0.3, val_max=50))
     with open(tmp_path / "metrics.csv") as f:
         log = list(csv.DictReader(f))
-    for task, score in (("grasp", "val_grasp_loss"), ("push", "val_push_mse")):
-        best = min(log, key=lambda r: float(r[score]))
+    for task, score, sign in (("grasp", "val_grasp_auc", -1), ("push", "val_push_mse", 1)):
+        best = min(log, key=lambda r: sign * float(r[score]))  # the first best: ties keep the earlier
         chosen = m["selected"][task]
         assert chosen["iteration"] == int(best["iteration"])
         assert chosen[f"{task}_mse" if task == "push" else "grasp_error"] == pytest.approx(
