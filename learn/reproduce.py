@@ -261,6 +261,8 @@ def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
     for _, _, key, cfg in rows:
         if key not in todo and _done(Path(cfg.out)) is None:
             todo[key] = cfg
+    # smallest totals first, fold by fold: a sweep stopped early has whole points to show
+    todo = dict(sorted(todo.items(), key=lambda kv: (sum(kv[1].counts.values()), kv[1].fold)))
     out = Path(sweep.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "sweep.json").write_text(json.dumps(dataclasses.asdict(sweep) | {"code_version": code_version()},
