@@ -45,18 +45,35 @@ def fig5(summary: dict, path: Path) -> None:
     """Error against total data, one line per condition (task-specific, 50/50)."""
     plt, fig, panels = _panels(summary, "fig5")
     for task, (ax, pts) in panels.items():
-        for condition, style in (("task-specific", "o-"), ("50% grasp + 50% push", "s--")):
+        for (condition, style), shift in zip((("task-specific", "o-"), ("50% grasp + 50% push", "s--")),
+                                             (0.97, 1.03), strict=True):
             line = sorted((p for p in pts if p["condition"] == condition), key=lambda p: p["total"])
             if line:
-                ax.errorbar([p["total"] for p in line], [p["mean"] for p in line], yerr=_yerr(line), fmt=style,
-                            capsize=3, label=condition if condition != "task-specific" else f"{task} only")
+                ax.errorbar([p["total"] * shift for p in line], [p["mean"] for p in line], yerr=_yerr(line),
+                            fmt=style, capsize=3, label=condition if condition != "task-specific" else f"{task} only")
+        _push_references(ax, pts, lambda p: p["total"])
+        totals = sorted({p["total"] for p in pts})
         ax.set_xscale("log")
+        ax.set_xticks(totals, [f"{t / 1000:g}K" if t >= 1000 else str(t) for t in totals])
+        ax.minorticks_off()
         ax.set_xlabel("total training examples")
         ax.set_ylabel(LABELS.get(pts[0]["metric"], pts[0]["metric"]))
         ax.set_title(task)
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
     _finish(plt, fig, summary, "Fig. 5: task-specific against multitask at equal total", path)
+
+
+def _push_references(ax, pts: list[dict], x) -> None:
+    """Thin grey lines at the push ceilings (docs/results.md): the regression on the true
+    motion, and the training mean."""
+    for key, style, label in (("push_mse_ceiling", ":", "ceiling: regression on true motion"),
+                              ("push_mse_mean", "-.", "training mean")):
+        ref = sorted((p for p in pts if key in p and p["condition"] in ("task-specific", "r = 1", "100% push")),
+                     key=x)
+        if ref:
+            ax.plot([x(p) for p in ref], [p[key] for p in ref], style, color="0.5", lw=1, marker="_", ms=14,
+                    label=label)
 
 
 def fig6(summary: dict, path: Path) -> None:

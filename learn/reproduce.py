@@ -350,7 +350,8 @@ def summarise(sweep: Sweep, table: list[dict]) -> dict:
         point = {"figure": figure, "task": task, "total": total, "condition": condition, "metric": metric,
                  "counts": {t: first[f"n_{t}"] for t in ("grasp", "push", "poke")}, "folds": sorted(folds),
                  **interval([r[metric] for r in folds.values()])}
-        for extra in ("grasp_error", "grasp_balanced_error", "grasp_auc", "push_mse_m"):
+        for extra in ("grasp_error", "grasp_balanced_error", "grasp_auc", "push_mse_m", "push_mse_ceiling",
+                      "push_mse_mean"):
             if all(extra in r for r in folds.values()) and extra != metric:
                 point[extra] = interval([r[extra] for r in folds.values()])["mean"]
         baseline = _baseline_of(figure, task, condition)
