@@ -462,6 +462,27 @@ def print_plan(sweep: Sweep, rows) -> None:
           f"{n / CPU_IMAGES_PER_S[arch] / 3600:.1f} h on 2 CPU cores at {CPU_IMAGES_PER_S[arch]} images/s")
 
 
+def _ci(ci) -> str:
+    return f"[{ci[0]:.3f}, {ci[1]:.3f}]" if ci and ci[0] is not None else "(one fold)"
+
+
+def format_summary(summary: dict) -> str:
+    """The summary as Markdown: one row per point, then the verdicts."""
+    lines = ["| figure | task | total | condition | folds | headline, mean [95%] | paired difference [95%] |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for p in summary["points"]:
+        d = p.get("paired")
+        diff = f"{d['mean']:+.3f} {_ci(d['ci95'])}" if d else ""
+        lines.append(f"| {p['figure']} | {p['task']} | {p['total']} | {p['condition']} | {len(p['folds'])} | "
+                     f"{p['metric']} {p['mean']:.3f} {_ci(p['ci95'])} | {diff} |")
+    lines.append("")
+    for v in summary["verdicts"]:
+        detail = f" ({v['difference']:+.3f} {_ci(v['ci95'])}, {v['folds']} folds)" if v.get("difference") is not None \
+            else ""
+        lines.append(f"- {v['claim']}: **{v['verdict']}**{detail}")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="reproduce", description=__doc__.split("\n\n")[0])
     p.add_argument("figure", help="fig5, fig6, fig7 or all")
@@ -490,6 +511,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError, DatasetError) as err:
         print(f"reproduce: error: {err}", file=sys.stderr)
         return 2
+    if table:
+        print(format_summary(json.loads((Path(a.out) / "summary.json").read_text())))
     print(f"reproduce: {len(table)} rows -> {Path(a.out) / 'runs.csv'}, summary.json, "
           f"{', '.join(f + '.png' for f in sweep.figures)}")
     return 0
