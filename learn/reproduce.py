@@ -3,6 +3,7 @@
     $ reproduce fig5 --data data --out runs/fig5                  # the quick preset, 3 folds
     $ reproduce all --data data --out runs/paper --preset paper   # every figure, for a GPU
     $ reproduce fig7 --data data --out runs/fig7 --plan           # list the runs, train nothing
+    $ reproduce fig5 --data data --out runs/fig5 --summarise      # results of the runs finished so far
 
 Every run is `train-mtl`'s own ``run``, keyed by its full configuration and the data it
 reads: a sweep that is stopped continues where it stopped, and a run two points share (the
@@ -426,6 +427,7 @@ def verdicts(pts: list[dict]) -> list[dict]:
 
 def write_results(sweep: Sweep, rows) -> list[dict]:
     out = Path(sweep.out)
+    out.mkdir(parents=True, exist_ok=True)
     table = collect_rows(sweep, rows)
     columns = RUN_COLUMNS + sorted({k for r in table for k in r} - set(RUN_COLUMNS))
     with open(out / "runs.csv", "w", newline="") as f:
@@ -496,6 +498,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--device", default="auto")
     p.add_argument("--plan", action="store_true", help="list the runs and what is done; train nothing")
+    p.add_argument("--summarise", action="store_true",
+                   help="write runs.csv, summary.json and the figures from the runs finished so far; train nothing")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     from learn.data import DatasetError
@@ -507,7 +511,7 @@ def main(argv: list[str] | None = None) -> int:
             rows = plan(sweep)
             print_plan(sweep, rows)
             return 0
-        table = execute(sweep)
+        table = write_results(sweep, plan(sweep)) if a.summarise else execute(sweep)
     except (ValueError, FileNotFoundError, DatasetError) as err:
         print(f"reproduce: error: {err}", file=sys.stderr)
         return 2

@@ -111,6 +111,9 @@ def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
     trained.clear()
     R.execute(sweep)
     assert trained == []  # nothing trains twice
+    (out / "summary.json").unlink()
+    assert R.main(["all", "--data", str(data), "--out", str(out), "--preset", "smoke", "--summarise"]) == 0
+    assert trained == [] and (out / "summary.json").is_file()
 
     with open(out / "runs.csv") as f:
         csv_rows = list(csv.DictReader(f))
