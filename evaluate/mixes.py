@@ -50,6 +50,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fig7", action="store_true", help="also Fig. 7's grasp mixes (when --total is its total)")
     a = p.parse_args(argv)
     sweep = Path(a.sweep)
+    if not (sweep / "runs.csv").is_file():
+        print(f"evaluate.mixes: error: {sweep / 'runs.csv'} does not exist; 'reproduce FIGURE --data DIR --out "
+              f"{sweep} --summarise' writes it from the finished runs", file=sys.stderr)
+        return 2
     found = models(sweep, a.total, a.fig7)
     if "task-specific" not in found or len(found) < 2:
         print(f"evaluate.mixes: error: {sweep / 'runs.csv'} has no finished task-specific and multitask grasp "

@@ -142,6 +142,7 @@ def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
     ts, mt = (report["conditions"][c]["success_rate"] for c in ("task-specific", "50% grasp + 50% push"))
     assert lead["difference"] == pytest.approx(mt - ts) and report["conditions"]["task-specific"]["trials"] == 3
     assert mixes(["--sweep", str(out), "--total", "999", "--episodes", "3"]) == 2
+    assert mixes(["--sweep", str(tmp_path), "--total", "32", "--episodes", "3"]) == 2  # no runs.csv
 
 
 def test_the_reported_iteration_is_the_validation_choice(data, tmp_path):
