@@ -85,8 +85,8 @@ def main() -> None:
                     dead.append(dead_share(Path(out), patches))
             cells = []
             for n in names:
-                a = np.array(aucs[n])
-                cells.append(f"{(a >= LEFT).sum()} | {a.min():.3f} / {np.median(a):.3f} / {a.max():.3f}")
+                v = np.array(aucs[n])
+                cells.append(f"{(v >= LEFT).sum()} | {v.min():.3f} / {np.median(v):.3f} / {v.max():.3f}")
             print(f"| {size} | {len(dead)} | " + " | ".join(cells) + f" | {np.median(dead):.2f} |", flush=True)
 
 
