@@ -6,7 +6,8 @@
 Each iteration draws a batch of 128 per active task; the loss is the sum of the paper's
 task losses (sigmoid cross-entropy on the attempted angle, Euclidean for push and poke),
 one backward pass, RMSProp (lr 0.002, momentum 0.9, decay 0.9), lr x0.1 every 5000
-iterations. Push targets are the action in the push window's frame (table axes, origin at
+iterations; each preset's recipe (RECIPES) adds BatchNorm1d to the heads' hidden layers.
+With --val-share, held-out training objects choose each task's reported iteration. Push targets are the action in the push window's frame (table axes, origin at
 the window centre), and push and poke targets are normalised by training-set statistics
 stored in the checkpoint.
 """
