@@ -266,8 +266,8 @@ def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
     todo = dict(sorted(todo.items(), key=lambda kv: (sum(kv[1].counts.values()), kv[1].fold)))
     out = Path(sweep.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep.json").write_text(json.dumps(dataclasses.asdict(sweep) | {"code_version": code_version()},
-                                               indent=1))
+    version = code_version()
+    (out / "sweep.json").write_text(json.dumps(dataclasses.asdict(sweep) | {"code_version": version}, indent=1))
     unique = len({key for _, _, key, _ in rows})
     print(f"reproduce: {len(rows)} points x folds on {unique} runs; {unique - len(todo)} already done, "
           f"{len(todo)} to train -> {out}", file=sys.stderr)
@@ -281,7 +281,7 @@ def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
             bar.set_postfix_str(f"{cfg.n_grasp}/{cfg.n_push}/{cfg.n_poke} fold {cfg.fold}")
             run_dir = Path(cfg.out)
             run_dir.mkdir(parents=True, exist_ok=True)
-            (run_dir / "key.json").write_text(json.dumps({"key": key, "code_version": code_version()}))
+            (run_dir / "key.json").write_text(json.dumps({"key": key, "code_version": version}))
             run(cfg)
             trained += 1
     return write_results(sweep, rows)
@@ -299,7 +299,7 @@ def _selected(metrics: dict, task: str) -> dict:
 
 
 RUN_COLUMNS = ["figure", "task", "regime", "total", "condition", "n_grasp", "n_push", "n_poke", "fold", "seed",
-               "preset", "iterations", "selected_iteration", "run", "code_version"]
+               "preset", "iterations", "selected_iteration", "run", "code_version", "baseline"]
 
 
 def collect_rows(sweep: Sweep, rows) -> list[dict]:
@@ -314,11 +314,12 @@ def collect_rows(sweep: Sweep, rows) -> list[dict]:
         row = {"figure": point.figure, "task": point.task, "regime": sweep.regime, "total": point.total,
                "condition": point.condition, **{f"n_{t}": n for t, n in point.counts}, "fold": fold,
                "seed": cfg.seed, "preset": sweep.preset, "iterations": cfg.iters, "run": key,
-               "code_version": version}
+               "code_version": version, "baseline": point.baseline or ""}
         row |= _selected(m, point.task)
         for k, v in m.items():  # the ceilings are the run's; the rest are its last iteration's
             if isinstance(v, float) and not k.startswith("val_") and k != "seconds":
-                row[k if "_ceiling" in k or "_mean" in k and k.endswith(("mean", "mean_m")) else f"last_{k}"] = v
+                reference = "_ceiling" in k or k.endswith(("_mean", "_mean_m"))
+                row[k if reference else f"last_{k}"] = v
         row["seconds"] = m["seconds"]
         out.append(row)
     return out
@@ -355,7 +356,7 @@ def summarise(sweep: Sweep, table: list[dict]) -> dict:
                       "push_mse_mean"):
             if all(extra in r for r in folds.values()) and extra != metric:
                 point[extra] = interval([r[extra] for r in folds.values()])["mean"]
-        baseline = _baseline_of(figure, task, condition)
+        baseline = first["baseline"]
         if baseline:
             base = keyed.get((figure, task, total, baseline), {})
             common = sorted(set(folds) & set(base))
@@ -366,13 +367,6 @@ def summarise(sweep: Sweep, table: list[dict]) -> dict:
     return {"preset": sweep.preset, "regime": sweep.regime, "headline": {t: HEADLINE[(t, sweep.regime)] for t in
                                                                             EVALUATED},
             "left_out": PRESETS[sweep.preset].left_out, "points": points_out, "verdicts": verdicts(points_out)}
-
-
-def _baseline_of(figure: str, task: str, condition: str) -> str | None:
-    for p in points(figure, PRESETS["smoke"]):  # the baseline of a condition does not depend on sizes
-        if p.task == task and p.condition == condition:
-            return p.baseline
-    return None
 
 
 def _verdict(paired: dict | None) -> str:

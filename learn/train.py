@@ -7,9 +7,10 @@ Each iteration draws a batch of 128 per active task; the loss is the sum of the 
 task losses (sigmoid cross-entropy on the attempted angle, Euclidean for push and poke),
 one backward pass, RMSProp (lr 0.002, momentum 0.9, decay 0.9), lr x0.1 every 5000
 iterations; each preset's recipe (RECIPES) adds BatchNorm1d to the heads' hidden layers.
-With --val-share, held-out training objects choose each task's reported iteration. Push targets are the action in the push window's frame (table axes, origin at
-the window centre), and push and poke targets are normalised by training-set statistics
-stored in the checkpoint.
+With --val-share, held-out training objects choose each task's reported iteration. Push
+targets are the action in the push window's frame (table axes, origin at the window
+centre), and push and poke targets are normalised by training-set statistics stored in the
+checkpoint.
 """
 
 from __future__ import annotations
@@ -173,14 +174,17 @@ def ceilings(train: dict, test: dict, truth_train: dict, truth_test: dict, norm:
     return out
 
 
+def _rows(arrays: dict, idx: np.ndarray) -> dict:
+    return {k: v[idx] for k, v in arrays.items()}
+
+
 def _measured(task: str, arrays: dict, push_misses: bool) -> dict:
     """The rows whose target was measured: pokes that touched, pushes that moved the object
     (all pushes with ``push_misses``). The ``contact`` column is dropped."""
     contact = arrays.pop("contact", None)
     if contact is None or (task == "push" and push_misses):
         return arrays
-    keep = contact > 0
-    return {k: v[keep] for k, v in arrays.items()}
+    return _rows(arrays, contact > 0)
 
 
 def held_out(object_ids: np.ndarray, share: float) -> np.ndarray:
@@ -200,10 +204,6 @@ def rare_successes(success: np.ndarray, share: float, stream: int) -> np.ndarray
     k = min(len(pos), int(round(share * len(neg) / (1 - share))))
     keep = np.random.default_rng([RARE_SALT, stream]).permutation(pos)[:k]
     return np.sort(np.concatenate([neg, keep]))
-
-
-def _rows(arrays: dict, idx: np.ndarray) -> dict:
-    return {k: v[idx] for k, v in arrays.items()}
 
 
 def load_training_data(cfg: TrainConfig) -> tuple[dict, dict, dict]:
@@ -378,6 +378,20 @@ def evaluate(net, test: dict, norm: dict, device) -> dict:
     return out
 
 
+def improved(selected: dict, scores: dict, metrics: dict, it: int) -> list[str]:
+    """Record in ``selected`` each task whose validation figure (``scores``) beats its best so
+    far, with iteration ``it`` and that task's test ``metrics``; returns those tasks."""
+    better = []
+    for task, (name, sign) in SELECT_BY.items():
+        if name not in scores:
+            continue
+        if task not in selected or sign * scores[name] > sign * selected[task][f"val_{name}"]:
+            selected[task] = {"iteration": it, f"val_{name}": scores[name],
+                              **{k: v for k, v in metrics.items() if k.startswith(task)}}
+            better.append(task)
+    return better
+
+
 def run(cfg: TrainConfig) -> dict:
     """Train as ``cfg`` says; returns the final test metrics (also in RUN/metrics.json)."""
     import torch
@@ -460,14 +474,9 @@ def run(cfg: TrainConfig) -> dict:
                     scores = evaluate(net, val, norm, device)
                     val_metrics = {f"val_{k}": v for k, v in scores.items()}
                     row |= val_metrics
-                    for task in val:
-                        name, sign = SELECT_BY[task]
-                        score = scores[name]
-                        if task not in selected or sign * score > sign * selected[task][f"val_{name}"]:
-                            selected[task] = {"iteration": it, f"val_{name}": score,
-                                              **{k: v for k, v in metrics.items() if k.startswith(task)}}
-                            checkpoint.save(out / f"model-{task}.safetensors", net, norm,
-                                            extra={"counts": cfg.counts, "iteration": it, "selected_by": task})
+                    for task in improved(selected, scores, metrics, it):
+                        checkpoint.save(out / f"model-{task}.safetensors", net, norm,
+                                        extra={"counts": cfg.counts, "iteration": it, "selected_by": task})
                 row["seconds"] = time.perf_counter() - start
                 log_csv.writerow(row)
                 csv_file.flush()
