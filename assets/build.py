@@ -26,8 +26,9 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from pushgrasp.assets import materials, procedural
 
-from assets import materials, procedural
+from pushgrasp import headless
 
 log = logging.getLogger(__name__)
 
@@ -288,6 +289,7 @@ def run(cfg: BuildConfig) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    headless()  # before mujoco loads
     p = argparse.ArgumentParser(prog="build-assets", description=__doc__.split("\n\n")[0])
     p.add_argument("--source", required=True, help="'procedural' or a folder of mesh files")
     p.add_argument("--out", required=True, help="output folder of the object set")

@@ -11,7 +11,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from assets.build import INDEX_NAME, INDEX_VERSION, SHIPPED
+from pushgrasp.assets.build import INDEX_NAME, INDEX_VERSION, SHIPPED
 
 SPLITS = ("train", "test")
 

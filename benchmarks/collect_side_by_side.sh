@@ -2,22 +2,36 @@
 # Collection speed of two checkouts of pushgrasp, measured side by side, alternating, twice:
 #   bash benchmarks/collect_side_by_side.sh OLD_TREE NEW_TREE TASK N
 # Each tree is a git worktree (e.g. `git worktree add ../old <commit>`); both run with this
-# checkout's .venv, from their own folder, into a fresh output folder under $TMPDIR.
+# checkout's .venv, each tree's own code (a tree with the `pushgrasp` package is installed,
+# without dependencies, into a folder of its own first), into a fresh output folder under $TMPDIR.
 # Prints episodes/s, worker time over mj_step time and mj_step ms per written episode.
 set -euo pipefail
 old=$(realpath "$1"); new=$(realpath "$2"); task=$3; n=$4
 py=$(realpath "$(dirname "$0")/../.venv/bin/python")
 out=$(mktemp -d)
 export MUJOCO_GL=${MUJOCO_GL:-egl}
+site=$(mktemp -d)
+for tree in "$old" "$new"; do  # how each tree's collect is started
+  if [ -f "$tree/pushgrasp/__init__.py" ]; then
+    "$py" -m pip install -q --no-deps --no-build-isolation --target "$site/$(basename "$tree")" "$tree"
+  fi
+done
+run_collect() {
+  local tree=$1; shift
+  if [ -f "$tree/pushgrasp/__init__.py" ]; then
+    PYTHONPATH="$site/$(basename "$tree")" "$py" -m pushgrasp.collect.cli "$@"
+  else
+    (cd "$tree" && PYTHONPATH="$tree" "$py" -m collect.cli "$@")
+  fi
+}
 for rep in 1 2; do
   for tree in "$old" "$new"; do
     rm -rf "$out/data"
-    (cd "$tree" && PYTHONPATH="$tree" "$py" -m collect.cli --task "$task" --n "$n" --out "$out/data" \
-      --workers 2 > /dev/null 2>&1)
+    run_collect "$tree" --task "$task" --n "$n" --out "$out/data" --workers 2 > /dev/null 2>&1
     "$py" -c "import json, sys; d = json.load(open(sys.argv[1])); print(sys.argv[2], sys.argv[3], \
 f\"{d['episodes_per_second']:.1f} episodes/s\", f\"{d['worker_time_over_physics']:.2f}x\", \
 f\"{d['physics_seconds'] / d['written'] * 1000:.2f} ms physics/episode\")" \
       "$out/data/summary-$task-train.json" "$tree" "$(git -C "$tree" rev-parse --short HEAD)"
   done
 done
-rm -rf "$out"
+rm -rf "$out" "$site"

@@ -15,10 +15,9 @@ import argparse
 import itertools
 
 import numpy as np
-
-from collect import schema as S
-from learn.data import load_task
-from learn.train import roc_auc
+from pushgrasp.collect import schema as S
+from pushgrasp.learn.data import load_task
+from pushgrasp.learn.train import roc_auc
 
 DIP = 0.5  # N, a fall of the force below its running maximum counted as a dip
 FIRST = 0.5  # N, the most a trace may read in its first sample
@@ -26,8 +25,8 @@ FIRST = 0.5  # N, the most a trace may read in its first sample
 
 def rigid_limit() -> float:
     """Slope (N/mm) of a press on the bare table."""
-    from envs.primitives import PokePose, poke
-    from envs.workcell import Workcell
+    from pushgrasp.envs.primitives import PokePose, poke
+    from pushgrasp.envs.workcell import Workcell
 
     cell = Workcell(None)
     cell.reset(np.random.default_rng(0))

@@ -25,9 +25,8 @@ LEFT = 0.65  # test AUC that counts as having left the plateau
 def dead_share(run_dir: Path, patches: np.ndarray) -> float:
     """Share of the grasp head's hidden ReLU units that are zero on every one of ``patches``."""
     import torch
-
-    from learn.checkpoint import load
-    from learn.model import to_tensor
+    from pushgrasp.learn.checkpoint import load
+    from pushgrasp.learn.model import to_tensor
 
     net, _ = load(run_dir)
     net.eval()
@@ -43,8 +42,8 @@ def dead_share(run_dir: Path, patches: np.ndarray) -> float:
 
 
 def main() -> None:
-    from learn.data import cached, load_task
-    from learn.train import TrainConfig, run
+    from pushgrasp.learn.data import cached, load_task
+    from pushgrasp.learn.train import TrainConfig, run
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--data", nargs="+", required=True)

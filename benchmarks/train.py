@@ -17,10 +17,9 @@ import statistics
 import time
 
 import torch
+from pushgrasp.learn.model import MultiTaskNet
+from pushgrasp.learn.train import joint_losses
 from torch.utils.flop_counter import FlopCounterMode
-
-from learn.model import MultiTaskNet
-from learn.train import joint_losses
 
 
 def _sync(device: torch.device) -> None:

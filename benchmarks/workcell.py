@@ -7,11 +7,14 @@ import time
 
 import numpy as np
 
-import envs  # noqa: F401
-from assets.index import load_objects
-from envs.primitives import grasp
-from envs.render import OffscreenRenderer
-from envs.workcell import Workcell
+import pushgrasp
+
+pushgrasp.headless()  # before mujoco loads
+
+from pushgrasp.assets.index import load_objects  # noqa: E402
+from pushgrasp.envs.primitives import grasp  # noqa: E402
+from pushgrasp.envs.render import OffscreenRenderer  # noqa: E402
+from pushgrasp.envs.workcell import Workcell  # noqa: E402
 
 
 def median_of(fn, runs=5):

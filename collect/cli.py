@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pushgrasp import headless
+
 log = logging.getLogger(__name__)
 
 
@@ -54,7 +56,7 @@ class CollectConfig:
     which the model's confident mistakes become training examples."""
 
     def __post_init__(self):
-        from collect.schema import TASKS
+        from pushgrasp.collect.schema import TASKS
 
         if self.task not in TASKS:
             raise ValueError(f"unknown task {self.task!r}; choose one of {', '.join(TASKS)}")
@@ -75,13 +77,13 @@ class CollectConfig:
         for k in ("workers", "overwrite"):
             d.pop(k)
         d["objects"] = str(Path(self.objects).resolve()) if self.objects else "shipped"
-        from collect.schema import FORMAT_VERSION
+        from pushgrasp.collect.schema import FORMAT_VERSION
 
         d["format_version"] = FORMAT_VERSION  # shards of another version are never resumed into
         if self.model is not None:  # the weights decide the data, wherever the file lies
             import hashlib
 
-            from learn.checkpoint import checkpoint_path
+            from pushgrasp.learn.checkpoint import checkpoint_path
 
             d["model"] = hashlib.sha256(checkpoint_path(self.model).read_bytes()).hexdigest()[:24]
         return d
@@ -96,17 +98,15 @@ _WORKER: dict = {}
 
 
 def _init_worker(objects_root: str | None, split: str, model: str | None = None) -> None:
-    import envs  # noqa: F401  (sets MUJOCO_GL before mujoco loads)
-    from assets.index import load_objects
+    from pushgrasp.assets.index import load_objects
 
     _WORKER["objects"] = load_objects(objects_root).split(split)
     _WORKER["cells"] = {}
     _WORKER["episode_args"] = {}
     if model is not None:
         import torch
-
-        from learn.checkpoint import load
-        from learn.policy import GraspChooser
+        from pushgrasp.learn.checkpoint import load
+        from pushgrasp.learn.policy import GraspChooser
 
         torch.set_num_threads(1)  # one process per core already
         net, _ = load(model)
@@ -114,7 +114,7 @@ def _init_worker(objects_root: str | None, split: str, model: str | None = None)
 
 
 def _cell(obj):
-    from envs.workcell import Workcell
+    from pushgrasp.envs.workcell import Workcell
 
     cells = _WORKER["cells"]
     if obj.object_id not in cells:
@@ -124,9 +124,9 @@ def _cell(obj):
 
 def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
     cfg, index, out, fields = args
-    from collect import schema as S
-    from collect.episodes import EPISODES, Discard, episode_seed
-    from collect.writer import ShardWriter
+    from pushgrasp.collect import schema as S
+    from pushgrasp.collect.episodes import EPISODES, Discard, episode_seed
+    from pushgrasp.collect.writer import ShardWriter
 
     objects = _WORKER["objects"]
     first = index * cfg.shard_size
@@ -168,8 +168,7 @@ def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
 def _read_stats(path: Path) -> dict | None:
     """Stats of a finished shard, or None if the file is not one."""
     import h5py
-
-    from collect import schema as S
+    from pushgrasp.collect import schema as S
 
     try:
         with h5py.File(path, "r") as f:
@@ -211,14 +210,14 @@ def _prepare_out(cfg: CollectConfig, fields: dict) -> Path:
 
 def run(cfg: CollectConfig) -> dict:
     """Collect (or finish collecting) the episodes of ``cfg``; returns the summary."""
-    from assets.index import load_objects
+    from pushgrasp.assets.index import load_objects
 
     objects = load_objects(cfg.objects).split(cfg.split)  # fails early on a bad folder
     if not objects:
         raise ValueError(f"the object set has no {cfg.split!r} objects")
     if cfg.model is not None:  # a wrong checkpoint fails here, not in every worker
-        from learn.checkpoint import load
-        from learn.policy import GraspChooser
+        from pushgrasp.learn.checkpoint import load
+        from pushgrasp.learn.policy import GraspChooser
 
         GraspChooser(load(cfg.model)[0])
     fields = cfg.data_fields()  # once: with --model it hashes the checkpoint
@@ -281,6 +280,7 @@ def run(cfg: CollectConfig) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    headless()  # before mujoco loads
     p = argparse.ArgumentParser(prog="collect", description=__doc__.split("\n\n")[0])
     p.add_argument("--task", required=True, help="grasp, push or poke")
     p.add_argument("--n", type=int, required=True, help="episodes to run")

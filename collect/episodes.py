@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-
-from collect import schema as S
-from envs.primitives import POKE_FLAT, grasp, poke, poke_pose, push
-from envs.workcell import IKError, PhysicsError, Workcell
+from pushgrasp.collect import schema as S
+from pushgrasp.envs.primitives import POKE_FLAT, grasp, poke, poke_pose, push
+from pushgrasp.envs.workcell import IKError, PhysicsError, Workcell
 
 MASK_HEIGHT = 0.003  # m: a pixel seen higher than this above the table is the object
 TABLE_HALF = 0.45  # m, half the table's side

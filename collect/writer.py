@@ -16,8 +16,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-
-from collect import schema as S
+from pushgrasp.collect import schema as S
 
 
 def tmp_path(path: Path) -> Path:

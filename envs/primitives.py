@@ -19,8 +19,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-
-from envs.workcell import FINGER_CLOSED, FINGER_OPEN, HOME_Q, TCP_TO_TIP, Workcell
+from pushgrasp.envs.workcell import FINGER_CLOSED, FINGER_OPEN, HOME_Q, TCP_TO_TIP, Workcell
 
 APPROACH_Z = 0.17  # m, tcp height before descending; fingertips then clear a 0.12 m object
 GRASP_TIP_Z = 0.0005  # m, height of the probe (the fingers' lowest point) when they close;

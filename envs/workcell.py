@@ -23,11 +23,10 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-
-from assets.index import ObjectEntry
-from assets.materials import probe_stiffness
-from envs.camera import Camera
-from envs.render import OffscreenRenderer
+from pushgrasp.assets.index import ObjectEntry
+from pushgrasp.assets.materials import probe_stiffness
+from pushgrasp.envs.camera import Camera
+from pushgrasp.envs.render import OffscreenRenderer
 
 log = logging.getLogger(__name__)
 

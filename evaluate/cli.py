@@ -20,8 +20,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from pushgrasp.learn.policy import CANDIDATES
 
-from learn.policy import CANDIDATES
+from pushgrasp import headless
 
 log = logging.getLogger(__name__)
 
@@ -117,9 +118,8 @@ class Episodes:
     """Seeded episodes on the split's objects: episode i -> (workcell, env generator)."""
 
     def __init__(self, cfg: EvalConfig, task: str):
-        import envs  # noqa: F401
-        from assets.index import load_objects
-        from collect.schema import TASK_IDS
+        from pushgrasp.assets.index import load_objects
+        from pushgrasp.collect.schema import TASK_IDS
 
         self.objects = load_objects(cfg.objects).split(cfg.split)
         if not self.objects:
@@ -131,7 +131,7 @@ class Episodes:
         return int(np.random.SeedSequence([EVAL_SALT, self.seed, self.task_id, i]).generate_state(1)[0])
 
     def get(self, i: int):
-        from envs.workcell import Workcell
+        from pushgrasp.envs.workcell import Workcell
 
         rng = np.random.default_rng(self.seed_of(i))
         obj = self.objects[int(rng.integers(len(self.objects)))]
@@ -142,8 +142,8 @@ class Episodes:
 
 # ------------------------------------------------------------------ grasp
 def _grasp_choice(policy, chooser, cell, rgb, mask, prng):
-    from collect import schema as S
-    from collect.episodes import mask_points, sample_on_mask
+    from pushgrasp.collect import schema as S
+    from pushgrasp.collect.episodes import mask_points, sample_on_mask
 
     if policy == "random":
         xy, _ = sample_on_mask(cell, mask, prng)
@@ -159,10 +159,10 @@ def _grasp_choice(policy, chooser, cell, rgb, mask, prng):
 
 
 def eval_grasp(cfg, net, device, out: Path, bar) -> tuple[dict, list[dict]]:
-    from collect import schema as S
-    from collect.episodes import Discard, object_mask
-    from envs.primitives import grasp
-    from learn.policy import GraspChooser
+    from pushgrasp.collect import schema as S
+    from pushgrasp.collect.episodes import Discard, object_mask
+    from pushgrasp.envs.primitives import grasp
+    from pushgrasp.learn.policy import GraspChooser
 
     eps = Episodes(cfg, "grasp")
     chooser = GraspChooser(net, device, cfg.candidates, cfg.symmetries)
@@ -218,12 +218,11 @@ def _draw_grasp(cell, rgb, xy, a):
 # ------------------------------------------------------------------ push
 def eval_push(cfg, net, norm, device, out: Path, bar) -> tuple[dict, list[dict]]:
     import torch
-
-    from collect import schema as S
-    from collect.episodes import PUSH_REACH, Discard, push_window_center, sample_push
-    from envs.primitives import push, yaw_of
-    from envs.workcell import IKError, PhysicsError
-    from learn.model import to_tensor
+    from pushgrasp.collect import schema as S
+    from pushgrasp.collect.episodes import PUSH_REACH, Discard, push_window_center, sample_push
+    from pushgrasp.envs.primitives import push, yaw_of
+    from pushgrasp.envs.workcell import IKError, PhysicsError
+    from pushgrasp.learn.model import to_tensor
 
     eps = Episodes(cfg, "push")
     policies = ["model", "no push", "random", "true action"]
@@ -309,10 +308,9 @@ def _draw_push(cell, goal_rgb, action):
 # ------------------------------------------------------------------ poke
 def eval_poke(cfg, net, norm, device, bar) -> tuple[dict, list[dict]]:
     import torch
-
-    from collect import schema as S
-    from collect.episodes import Discard, poke_episode
-    from learn.model import to_tensor
+    from pushgrasp.collect import schema as S
+    from pushgrasp.collect.episodes import Discard, poke_episode
+    from pushgrasp.learn.model import to_tensor
 
     eps = Episodes(cfg, "poke")
     mean, std = np.array(norm["poke"]["mean"]), np.array(norm["poke"]["std"])
@@ -432,8 +430,7 @@ def plot_objects(rows: list[dict], path: Path) -> None:
 
 
 def run(cfg: EvalConfig) -> dict:
-    import envs  # noqa: F401
-    from learn import checkpoint
+    from pushgrasp.learn import checkpoint
 
     net, norm = checkpoint.load(cfg.checkpoint)
     device = "cpu"
@@ -495,6 +492,7 @@ def format_table(results: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    headless()  # before mujoco loads
     p = argparse.ArgumentParser(prog="evaluate-in-sim", description=__doc__.split("\n\n")[0])
     p.add_argument("--checkpoint", required=True, help="train-mtl run folder or model.safetensors")
     p.add_argument("--task", default="all", help="grasp, push, poke or all (the heads the model has)")

@@ -1,7 +1,7 @@
 """Closed-loop grasping of a `reproduce` sweep's models: does the data mix that wins on the
 test split's labels also grasp more in the simulator?
 
-    $ python -m evaluate.mixes --sweep runs/quick --total 5000 --episodes 200 [--objects fresh --split train]
+    $ python -m pushgrasp.evaluate.mixes --sweep runs/quick --total 5000 --episodes 200 [--objects fresh --split train]
 
 For every fold, the task-specific grasp model and the 50% grasp + 50% push model of Fig. 5
 at ``--total`` (and, with ``--fig7``, every Fig. 7 grasp mix), each the checkpoint its
@@ -18,6 +18,8 @@ import csv
 import json
 import sys
 from pathlib import Path
+
+from pushgrasp import headless
 
 
 def models(sweep: Path, total: int, fig7: bool) -> dict[str, dict[int, Path]]:
@@ -37,10 +39,11 @@ def models(sweep: Path, total: int, fig7: bool) -> dict[str, dict[int, Path]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from evaluate.cli import EvalConfig, difference_by_object, mcnemar, wilson
-    from evaluate.cli import run as evaluate
+    headless()  # before mujoco loads
+    from pushgrasp.evaluate.cli import EvalConfig, difference_by_object, mcnemar, wilson
+    from pushgrasp.evaluate.cli import run as evaluate
 
-    p = argparse.ArgumentParser(prog="python -m evaluate.mixes", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m pushgrasp.evaluate.mixes", description=__doc__.split("\n\n")[0])
     p.add_argument("--sweep", required=True, help="a reproduce --out folder")
     p.add_argument("--total", type=int, default=5000)
     p.add_argument("--episodes", type=int, default=200)

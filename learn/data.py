@@ -13,8 +13,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-
-from collect import schema as S
+from pushgrasp.collect import schema as S
 
 
 class DatasetError(ValueError):

@@ -17,8 +17,7 @@ has less of the noise that an argmax over 1,152 scores otherwise picks out.
 from __future__ import annotations
 
 import numpy as np
-
-from collect import schema as S
+from pushgrasp.collect import schema as S
 
 CANDIDATES = 64  # grasp points scored per choice (x 18 angles each)
 
@@ -26,9 +25,8 @@ CANDIDATES = 64  # grasp points scored per choice (x 18 angles each)
 def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False) -> np.ndarray:
     """(K, 18) grasp logits of uint8 patches (K, 64, 64, 3); with ``symmetries``, the mean over the 8."""
     import torch
-
-    from learn import augment
-    from learn.model import to_tensor
+    from pushgrasp.learn import augment
+    from pushgrasp.learn.model import to_tensor
 
     x = torch.as_tensor(patches)
     transforms = augment.ALL if symmetries else [(0, 0)]
@@ -50,7 +48,7 @@ class GraspChooser:
         self.net, self.device, self.candidates, self.symmetries = net, device, candidates, symmetries
 
     def __call__(self, cell, rgb: np.ndarray, mask: np.ndarray, rng: np.random.Generator):
-        from collect.episodes import samples_on_mask
+        from pushgrasp.collect.episodes import samples_on_mask
 
         cands = np.array([xy for xy, _ in samples_on_mask(cell, mask, rng, self.candidates)])
         patches = np.stack([cell.camera.crop(rgb, xy, S.PATCH_SIZE, S.IMAGE_SIZE) for xy in cands])

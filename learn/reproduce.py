@@ -31,6 +31,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from pushgrasp import headless
+
 log = logging.getLogger(__name__)
 
 FIGURES = ("fig5", "fig6", "fig7")
@@ -141,7 +143,7 @@ def points(figure: str, preset: Preset) -> list[Point]:
 
 def data_fingerprint(folders: tuple[str, ...]) -> list:
     """Names and sizes of the shards a run may read: a run is retrained when its data change."""
-    from learn.data import shard_paths
+    from pushgrasp.learn.data import shard_paths
 
     rows = []
     for task in ("grasp", "push", "poke"):
@@ -199,7 +201,7 @@ class Sweep:
 
 def train_config(sweep: Sweep, counts: dict[str, int], fold: int):
     """The TrainConfig of one run (its ``out`` left empty: the key decides it)."""
-    from learn.train import TrainConfig
+    from pushgrasp.learn.train import TrainConfig
 
     p = PRESETS[sweep.preset]
     total = sum(counts.values())
@@ -234,7 +236,7 @@ def plan(sweep: Sweep) -> list[tuple[Point, int, str, object]]:
 def check_sizes(rows) -> None:
     """Raise DatasetError before any training when the data cannot serve the largest count of
     a task in the sweep (reads through learn.data's cache: call inside ``cached()``)."""
-    from learn.train import load_training_data
+    from pushgrasp.learn.train import load_training_data
 
     for task in ("grasp", "push", "poke"):
         largest = max((cfg for *_, cfg in rows), key=lambda c: c.counts[task], default=None)
@@ -252,10 +254,9 @@ def _done(run_dir: Path) -> dict | None:
 def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
     """Train every run of the sweep that has not finished (at most ``stop_after`` of them),
     then write runs.csv, summary.json and the figures from every finished run."""
+    from pushgrasp.learn.data import cached
+    from pushgrasp.learn.train import run
     from tqdm import tqdm
-
-    from learn.data import cached
-    from learn.train import run
 
     rows = plan(sweep)
     todo = {}
@@ -432,7 +433,7 @@ def write_results(sweep: Sweep, rows) -> list[dict]:
         return table
     summary = summarise(sweep, table)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    from learn.plots import draw_figures
+    from pushgrasp.learn.plots import draw_figures
 
     draw_figures(summary, out)
     return table
@@ -480,6 +481,7 @@ def format_summary(summary: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    headless()  # before mujoco loads
     p = argparse.ArgumentParser(prog="reproduce", description=__doc__.split("\n\n")[0])
     p.add_argument("figure", help="fig5, fig6, fig7 or all")
     p.add_argument("--data", nargs="+", required=True, help="shard folders (grasp, push and poke, train and test)")
@@ -496,7 +498,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="write runs.csv, summary.json and the figures from the runs finished so far; train nothing")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    from learn.data import DatasetError
+    from pushgrasp.learn.data import DatasetError
 
     try:
         sweep = Sweep(figures=FIGURES if a.figure == "all" else (a.figure,), data=tuple(a.data), out=a.out,

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pushgrasp import headless
+
 log = logging.getLogger(__name__)
 
 OPTIMIZERS = ("rmsprop", "adam")
@@ -98,7 +100,7 @@ class TrainConfig:
     share of each (the paper's regime: 3K successes of 40K, 0.075); 0: the data as collected."""
 
     def __post_init__(self):
-        from learn.model import PRESETS
+        from pushgrasp.learn.model import PRESETS
 
         if self.arch not in PRESETS:
             raise ValueError(f"--arch must be one of {sorted(PRESETS)}, got {self.arch!r}")
@@ -136,7 +138,7 @@ class TrainConfig:
 
 def _targets(task: str, d: dict) -> dict:
     """Arrays a task trains on: images and raw targets."""
-    from collect import schema as S
+    from pushgrasp.collect import schema as S
 
     if task == "grasp":
         return {"images": d[S.PATCH], "angle": d[S.ANGLE_INDEX].astype(np.int64),
@@ -162,7 +164,7 @@ def split_truth(arrays: dict) -> dict:
 def ceilings(train: dict, test: dict, truth_train: dict, truth_test: dict, norm: dict) -> dict:
     """The privileged predictors' test figures (learn/ceilings.py) for the push and poke tasks
     that have test data."""
-    from learn.ceilings import poke_ceiling, push_ceiling
+    from pushgrasp.learn.ceilings import poke_ceiling, push_ceiling
 
     out = {}
     if "push" in test:
@@ -209,9 +211,9 @@ def rare_successes(success: np.ndarray, share: float, stream: int) -> np.ndarray
 def load_training_data(cfg: TrainConfig) -> tuple[dict, dict, dict]:
     """(train, val, test): task -> arrays. train is drawn to the exact counts of ``cfg`` from the
     objects not held out; val (empty without ``val_share``) holds the held-out objects' rows."""
-    from collect import schema as S
-    from collect.schema import TASK_IDS
-    from learn.data import DatasetError, load_task, shard_paths
+    from pushgrasp.collect import schema as S
+    from pushgrasp.collect.schema import TASK_IDS
+    from pushgrasp.learn.data import DatasetError, load_task, shard_paths
 
     train, val, test = {}, {}, {}
     for task, n in cfg.counts.items():
@@ -263,7 +265,7 @@ SELECT_BY = {"grasp": ("grasp_auc", 1), "push": ("push_mse", -1), "poke": ("poke
 
 def _batch(arrays: dict, idx: np.ndarray, task: str, g: np.ndarray | None) -> dict:
     """Rows ``idx`` of a task's tensors, under the symmetry transforms ``g`` when given."""
-    from learn import augment
+    from pushgrasp.learn import augment
 
     b = {k: v[idx] for k, v in arrays.items()}
     if g is None:
@@ -282,8 +284,7 @@ def joint_losses(net, b: dict, device) -> dict:
     (B, 64, 64, 3), grasp angle and success, normalised push and poke targets), from one pass
     of the shared tower over every task's images."""
     import torch
-
-    from learn.model import euclidean_loss, grasp_loss, to_tensor
+    from pushgrasp.learn.model import euclidean_loss, grasp_loss, to_tensor
 
     parts = [b[t][k] for t, keys in HEAD_INPUTS.items() if t in b for k in keys]
     feats = list(net.features(to_tensor(torch.cat(parts), device)).split([len(p) for p in parts]))
@@ -302,8 +303,7 @@ def joint_losses(net, b: dict, device) -> dict:
 def normalisation(train: dict, symmetric: bool = False) -> dict:
     """Mean and std of the push and poke targets (over all eight symmetries when ``symmetric``)."""
     import torch
-
-    from learn import augment as A
+    from pushgrasp.learn import augment as A
 
     norm = {}
     for task in ("push", "poke"):
@@ -333,8 +333,7 @@ def evaluate(net, test: dict, norm: dict, device) -> dict:
     error rates), grasp_auc and grasp_loss (cross-entropy), push_mse (normalised) and push_mse_m (m²),
     poke_mse (normalised), poke_mse_slope ((N/mm)²) and poke_mse_intercept (N²), for the active tasks."""
     import torch
-
-    from learn.model import to_tensor
+    from pushgrasp.learn.model import to_tensor
 
     out = {}
     net.eval()
@@ -395,9 +394,8 @@ def improved(selected: dict, scores: dict, metrics: dict, it: int) -> list[str]:
 def run(cfg: TrainConfig) -> dict:
     """Train as ``cfg`` says; returns the final test metrics (also in RUN/metrics.json)."""
     import torch
-
-    from learn import augment, checkpoint
-    from learn.model import MultiTaskNet
+    from pushgrasp.learn import augment, checkpoint
+    from pushgrasp.learn.model import MultiTaskNet
 
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
@@ -503,6 +501,7 @@ def run(cfg: TrainConfig) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    headless()  # before mujoco loads
     p = argparse.ArgumentParser(prog="train-mtl", description=__doc__.split("\n\n")[0])
     p.add_argument("--data", nargs="+", required=True, help="shard folders")
     p.add_argument("--out", required=True, help="run folder")
@@ -538,7 +537,7 @@ def main(argv: list[str] | None = None) -> int:
                         "(default: left out; their two images are the same)")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    from learn.data import DatasetError
+    from pushgrasp.learn.data import DatasetError
 
     try:
         cfg = TrainConfig(data=tuple(a.data), out=a.out, n_grasp=a.n_grasp, n_push=a.n_push, n_poke=a.n_poke,

@@ -1,10 +1,9 @@
-import os
+import pytest
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import pushgrasp
 
-import pytest  # noqa: E402
+pushgrasp.headless()  # the tests render offscreen, as the commands do; before mujoco loads
 
-import envs  # noqa: E402,F401  (before mujoco loads anywhere)
 from tests.helpers import box_object  # noqa: E402
 
 

@@ -5,10 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import trimesh
-
-from assets.build import mass_properties
-from assets.index import ObjectEntry
-from assets.materials import draw_material
+from pushgrasp.assets.build import mass_properties
+from pushgrasp.assets.index import ObjectEntry
+from pushgrasp.assets.materials import draw_material
 
 
 def box_object(folder: Path, size=(0.04, 0.06, 0.05), material: str = "wood") -> ObjectEntry:

@@ -4,14 +4,13 @@ import json
 
 import numpy as np
 import pytest
-
-from collect.cli import main as collect
-from evaluate.cli import EvalConfig
-from evaluate.cli import main as evaluate
-from evaluate.cli import run as evaluate_run
-from learn.train import TrainConfig
-from learn.train import main as train
-from learn.train import run as train_run
+from pushgrasp.collect.cli import main as collect
+from pushgrasp.evaluate.cli import EvalConfig
+from pushgrasp.evaluate.cli import main as evaluate
+from pushgrasp.evaluate.cli import run as evaluate_run
+from pushgrasp.learn.train import TrainConfig
+from pushgrasp.learn.train import main as train
+from pushgrasp.learn.train import run as train_run
 
 
 @pytest.fixture(scope="module")
@@ -112,8 +111,7 @@ def test_model_chosen_grasps(run_dir, data, tmp_path, capsys):
     """A second stage: collect lets a checkpoint choose each grasp; the same seeds give the
     same data, and the config records which weights chose them."""
     import h5py
-
-    from learn.data import load_task
+    from pushgrasp.learn.data import load_task
 
     args = ["--task", "grasp", "--n", "4", "--workers", "1", "--model", str(run_dir)]
     assert collect([*args, "--out", str(tmp_path / "a")]) == 0
@@ -154,8 +152,7 @@ def test_push_misses_are_left_out_of_the_push_loss_unless_kept(data, tmp_path, k
     import shutil
 
     import h5py
-
-    from collect import schema as S
+    from pushgrasp.collect import schema as S
 
     folder = tmp_path / "data"
     shutil.copytree(data, folder)

@@ -3,10 +3,9 @@ import json
 import numpy as np
 import pytest
 import trimesh
-
-from assets import build
-from assets.index import load_objects
-from envs.workcell import Workcell
+from pushgrasp.assets import build
+from pushgrasp.assets.index import load_objects
+from pushgrasp.envs.workcell import Workcell
 
 SHIPPED = load_objects()
 

@@ -8,10 +8,9 @@ import time
 import h5py
 import numpy as np
 import pytest
-
-from collect import schema as S
-from collect.cli import CollectConfig, main, run
-from learn.data import DatasetError, load_task
+from pushgrasp.collect import schema as S
+from pushgrasp.collect.cli import CollectConfig, main, run
+from pushgrasp.learn.data import DatasetError, load_task
 
 
 def _collect(tmp_path, task, n=4, **kw):
@@ -101,8 +100,8 @@ def test_object_folder_without_index(tmp_path, capsys):
 
 def test_grasp_labels_match_known_outcomes(box):
     """A grasp at a pose known to succeed is labelled 1; in empty space, 0."""
-    from envs.primitives import grasp
-    from envs.workcell import Workcell
+    from pushgrasp.envs.primitives import grasp
+    from pushgrasp.envs.workcell import Workcell
 
     cell = Workcell(box)
     cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.0))
@@ -150,8 +149,9 @@ def test_version_1_grasp_shards_still_read(tmp_path):
 def test_pushes_aimed_at_a_flat_object_move_it(tmp_path):
     """An 8 mm plate: the fingers pass below its top (z under PUSH_TOP of its seen height), and
     nearly every sampled push moves it; before, most pushes passed over flat objects."""
-    from collect.episodes import push_episode
-    from envs.workcell import Workcell
+    from pushgrasp.collect.episodes import push_episode
+    from pushgrasp.envs.workcell import Workcell
+
     from tests.helpers import box_object
 
     cell = Workcell(box_object(tmp_path, size=(0.06, 0.04, 0.008), material="wood"))

@@ -5,9 +5,9 @@ import dataclasses
 
 import numpy as np
 import pytest
+from pushgrasp.envs.primitives import PokePose, poke, poke_pose
+from pushgrasp.envs.workcell import Workcell
 
-from envs.primitives import PokePose, poke, poke_pose
-from envs.workcell import Workcell
 from tests.helpers import box_object
 
 MATERIALS = ("foam", "rubber", "wood", "metal")  # softest first
@@ -68,9 +68,9 @@ def test_no_spot_to_poke_on_bare_table():
 def test_first_sample_is_near_zero_on_hollow_and_tall_objects(family):
     """Cups and bottles read tens of newtons in the first sample when the fingers caught a rim
     on the way down or the press began inside a convex part."""
-    from assets.index import load_objects
-    from collect import schema as S
-    from collect.episodes import Discard, poke_episode
+    from pushgrasp.assets.index import load_objects
+    from pushgrasp.collect import schema as S
+    from pushgrasp.collect.episodes import Discard, poke_episode
 
     objects = [o for o in load_objects().objects if o.source == f"procedural:{family}"][:4]
     first = []

@@ -1,9 +1,8 @@
 import mujoco
 import numpy as np
 import pytest
-
-from envs.primitives import GRASP_TIP_Z, grasp, push
-from envs.workcell import TCP_TO_TIP, IKError, Workcell
+from pushgrasp.envs.primitives import GRASP_TIP_Z, grasp, push
+from pushgrasp.envs.workcell import TCP_TO_TIP, IKError, Workcell
 
 CORNERS = [(-0.2, -0.2), (-0.2, 0.2), (0.2, -0.2), (0.2, 0.2), (0.0, 0.0)]
 
@@ -70,7 +69,7 @@ def test_touch_reads_squeeze_force(box):
     cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.0))
     open_touch = cell.touch()
     assert open_touch["pad_l"] == 0 and open_touch["pad_r"] == 0
-    from envs import primitives as P
+    from pushgrasp.envs import primitives as P
 
     P._descend_to(cell, 0.0, 0.0, P.GRASP_TIP_Z + TCP_TO_TIP, 0.0, 0.35)
     cell.gripper(0.0, 0.4)
@@ -108,7 +107,7 @@ def test_camera_sees_object_where_it_is(box):
 
 
 def test_divergence_is_reported(box):
-    from envs.workcell import PhysicsError
+    from pushgrasp.envs.workcell import PhysicsError
 
     cell = Workcell(box)
     cell.reset(np.random.default_rng(0))

@@ -6,8 +6,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
-
-from learn import augment as A
+from pushgrasp.learn import augment as A
 
 SIZE = 64
 C = (SIZE - 1) / 2  # the image centre in pixel coordinates

@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
 import torch
-
-from learn import checkpoint
-from learn.model import MultiTaskNet, euclidean_loss, grasp_loss
+from pushgrasp.learn import checkpoint
+from pushgrasp.learn.model import MultiTaskNet, euclidean_loss, grasp_loss
 
 
 def _imgs(b=4, seed=0):
@@ -111,7 +110,7 @@ def test_task_specific_model_has_no_other_heads():
 
 
 def test_roc_auc_ranks_and_ties():
-    from learn.train import roc_auc
+    from pushgrasp.learn.train import roc_auc
 
     label = np.array([False, False, True, True])
     assert roc_auc(np.array([0.1, 0.4, 0.35, 0.8]), label) == 0.75

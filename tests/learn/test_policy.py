@@ -1,10 +1,9 @@
 import numpy as np
 import pytest
 import torch
-
-from learn import augment
-from learn.model import MultiTaskNet, to_tensor
-from learn.policy import GraspChooser, grasp_logits
+from pushgrasp.learn import augment
+from pushgrasp.learn.model import MultiTaskNet, to_tensor
+from pushgrasp.learn.policy import GraspChooser, grasp_logits
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,8 @@ import math
 
 import numpy as np
 import pytest
-
-from collect.cli import main as collect
-from learn import reproduce as R
+from pushgrasp.collect.cli import main as collect
+from pushgrasp.learn import reproduce as R
 
 
 @pytest.fixture(scope="module")
@@ -101,10 +100,10 @@ def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
     assert 0 < len(table) < len(rows)
 
     trained = []
-    import learn.train
+    from pushgrasp.learn import train as T
 
-    real = learn.train.run
-    monkeypatch.setattr(learn.train, "run", lambda cfg: trained.append(cfg.out) or real(cfg))
+    real = T.run
+    monkeypatch.setattr(T, "run", lambda cfg: trained.append(cfg.out) or real(cfg))
     table = R.execute(sweep)  # continues: only the runs not yet finished
     assert len(trained) == len(unique) - 5 and len(set(trained)) == len(trained)
     assert len(table) == len(rows)
@@ -133,7 +132,7 @@ def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
     for f in ("fig5.png", "fig6.png", "fig7.png"):
         assert (out / f).stat().st_size > 10_000
 
-    from evaluate.mixes import main as mixes
+    from pushgrasp.evaluate.mixes import main as mixes
 
     assert mixes(["--sweep", str(out), "--total", "32", "--episodes", "3"]) == 0
     report = json.loads((out / "closed-loop-shipped-test.json").read_text())
@@ -146,7 +145,7 @@ def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
 
 
 def test_the_reported_iteration_is_the_validation_choice(data, tmp_path):
-    from learn.train import TrainConfig, run
+    from pushgrasp.learn.train import TrainConfig, run
 
     m = run(TrainConfig(data=(str(data),), out=str(tmp_path), n_grasp=24, n_push=20, iters=6, batch=8,
                         eval_every=1, val_share=0.3, val_max=50))
@@ -163,7 +162,7 @@ def test_the_reported_iteration_is_the_validation_choice(data, tmp_path):
 
 
 def test_validation_objects_depend_on_the_object_alone():
-    from learn.train import held_out
+    from pushgrasp.learn.train import held_out
 
     ids = np.array([f"proc_{i:04d}".encode() for i in range(400)])
     mask = held_out(ids, 0.1)
@@ -176,7 +175,7 @@ def test_validation_objects_depend_on_the_object_alone():
 
 
 def test_the_papers_class_regime():
-    from learn.train import rare_successes
+    from pushgrasp.learn.train import rare_successes
 
     success = np.random.default_rng(1).random(4000) < 0.52
     keep = rare_successes(success, 0.075, 0)
@@ -187,7 +186,7 @@ def test_the_papers_class_regime():
 
 
 def test_each_preset_carries_its_recipe(data, tmp_path):
-    from learn.train import RECIPES, TrainConfig
+    from pushgrasp.learn.train import RECIPES, TrainConfig
 
     cfg = TrainConfig(data=(str(data),), out=str(tmp_path), n_grasp=4)
     assert (cfg.lr, cfg.head_norm) == (RECIPES["small"]["lr"], RECIPES["small"]["head_norm"])
@@ -199,9 +198,8 @@ def test_each_preset_carries_its_recipe(data, tmp_path):
 
 def test_cpu_training_repeats_bit_for_bit(data, tmp_path):
     """Two runs with the same seed and thread count give the same weights and the same log."""
+    from pushgrasp.learn.train import TrainConfig, run
     from safetensors.torch import load_file
-
-    from learn.train import TrainConfig, run
 
     for name in ("a", "b"):
         run(TrainConfig(data=(str(data),), out=str(tmp_path / name), n_grasp=24, n_push=20, n_poke=12, iters=12,

@@ -1,0 +1,24 @@
+"""pushgrasp: self-supervised grasp, push and poke data in MuJoCo and the multitask ConvNet of
+"Learning to Push by Grasping" (Pinto & Gupta, ICRA 2017).
+
+    >>> from pushgrasp.envs import Workcell
+    >>> from pushgrasp.assets.index import load_objects
+
+The source tree keeps one folder per layer (``envs/``, ``assets/``, ``collect/``, ``learn/``,
+``evaluate/``); the installed package holds them as ``pushgrasp.envs`` and so on
+(``pyproject.toml``'s package-dir). Importing changes nothing in the environment: the
+commands choose headless rendering themselves (``headless``); a library user without a
+display sets ``MUJOCO_GL=egl`` before importing mujoco.
+"""
+
+from __future__ import annotations
+
+import os
+
+__version__ = "0.1.0"
+
+
+def headless() -> None:
+    """Render offscreen with EGL unless the user chose a backend: for a command's ``main``,
+    before anything imports mujoco (mujoco reads MUJOCO_GL once, when it is imported)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
