@@ -15,8 +15,8 @@ import argparse
 import itertools
 
 import numpy as np
-from pushgrasp.collect import schema as S
-from pushgrasp.learn.data import load_task
+from pushgrasp.dataset import schema as S
+from pushgrasp.dataset.reader import load_task
 from pushgrasp.learn.train import roc_auc
 
 DIP = 0.5  # N, a fall of the force below its running maximum counted as a dip

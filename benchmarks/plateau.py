@@ -42,7 +42,7 @@ def dead_share(run_dir: Path, patches: np.ndarray) -> float:
 
 
 def main() -> None:
-    from pushgrasp.learn.data import cached, load_task
+    from pushgrasp.dataset.reader import cached, load_task
     from pushgrasp.learn.train import TrainConfig, run
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])

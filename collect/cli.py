@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from pushgrasp.dataset.writer import run_record_name, shard_glob, shard_name, summary_name
 
 from pushgrasp import headless
 
@@ -56,7 +57,7 @@ class CollectConfig:
     which the model's confident mistakes become training examples."""
 
     def __post_init__(self):
-        from pushgrasp.collect.schema import TASKS
+        from pushgrasp.dataset.schema import TASKS
 
         if self.task not in TASKS:
             raise ValueError(f"unknown task {self.task!r}; choose one of {', '.join(TASKS)}")
@@ -77,7 +78,7 @@ class CollectConfig:
         for k in ("workers", "overwrite"):
             d.pop(k)
         d["objects"] = str(Path(self.objects).resolve()) if self.objects else "shipped"
-        from pushgrasp.collect.schema import FORMAT_VERSION
+        from pushgrasp.dataset.schema import FORMAT_VERSION
 
         d["format_version"] = FORMAT_VERSION  # shards of another version are never resumed into
         if self.model is not None:  # the weights decide the data, wherever the file lies
@@ -87,10 +88,6 @@ class CollectConfig:
 
             d["model"] = hashlib.sha256(checkpoint_path(self.model).read_bytes()).hexdigest()[:24]
         return d
-
-
-def shard_name(task: str, split: str, i: int) -> str:
-    return f"{task}-{split}-{i:05d}.h5"
 
 
 # ---------------------------------------------------------------- worker side
@@ -124,19 +121,18 @@ def _cell(obj):
 
 def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
     cfg, index, out, fields = args
-    from pushgrasp.collect import schema as S
     from pushgrasp.collect.episodes import EPISODES, Discard, episode_seed
-    from pushgrasp.collect.writer import ShardWriter
+    from pushgrasp.dataset import schema as S
+    from pushgrasp.dataset.writer import ShardWriter
 
     objects = _WORKER["objects"]
     first = index * cfg.shard_size
     last = min(first + cfg.shard_size, cfg.n)
-    path = Path(out) / shard_name(cfg.task, cfg.split, index)
     discarded: collections.Counter = collections.Counter()
     successes = 0
     step_s = 0.0
     steps = 0
-    writer = ShardWriter(path, cfg.task, cfg.split, {})
+    writer = ShardWriter(Path(out), cfg.task, cfg.split, index, {})
     t0 = time.perf_counter()
     for i in range(first, last):
         seed = episode_seed(cfg.seed, cfg.task, i)
@@ -161,14 +157,14 @@ def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
              "step_seconds": step_s, "physics_steps": steps}
     writer.attrs = {S.ATTR_CONFIG: fields, S.ATTR_STATS: stats, S.ATTR_FIRST_EPISODE: first}
     writer.finalize()
-    return {"shard": path.name, **stats}
+    return {"shard": writer.path.name, **stats}
 
 
 # ---------------------------------------------------------------- driver side
 def _read_stats(path: Path) -> dict | None:
     """Stats of a finished shard, or None if the file is not one."""
     import h5py
-    from pushgrasp.collect import schema as S
+    from pushgrasp.dataset import schema as S
 
     try:
         with h5py.File(path, "r") as f:
@@ -188,8 +184,8 @@ def _prepare_out(cfg: CollectConfig, fields: dict) -> Path:
         probe.unlink()
     except OSError as err:
         raise ValueError(f"cannot write to --out {cfg.out!r}: {err.strerror}") from None
-    config_path = out / f"collect-{cfg.task}-{cfg.split}.json"
-    pattern = f"{cfg.task}-{cfg.split}-*.h5"
+    config_path = out / run_record_name(cfg.task, cfg.split)
+    pattern = shard_glob(cfg.task, cfg.split)
     if config_path.exists():
         old = json.loads(config_path.read_text())
         if old != fields:
@@ -273,9 +269,9 @@ def run(cfg: CollectConfig) -> dict:
     }
     if summary["physics_seconds"]:
         summary["worker_time_over_physics"] = summary["worker_seconds"] / summary["physics_seconds"]
-    tmp = out / f".summary-{cfg.task}-{cfg.split}.json.tmp"
+    tmp = out / f".{summary_name(cfg.task, cfg.split)}.tmp"
     tmp.write_text(json.dumps(summary, indent=1))
-    os.replace(tmp, out / f"summary-{cfg.task}-{cfg.split}.json")
+    os.replace(tmp, out / summary_name(cfg.task, cfg.split))
     return summary
 
 
@@ -308,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     eps = f"{s['episodes_per_second']:.1f} episodes/s" if s["episodes_per_second"] else "nothing left to run"
     print(f"collect {s['task']}/{s['split']}: {s['written']} of {s['episodes']} episodes written{rate}; "
           f"discarded {sum(s['discarded'].values())} {s['discarded'] or ''}; {s['wall_seconds']:.1f} s, {eps}"
-          f" -> {Path(cfg.out) / f'summary-{cfg.task}-{cfg.split}.json'}")
+          f" -> {Path(cfg.out) / summary_name(cfg.task, cfg.split)}")
     return 0
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from pushgrasp.collect import schema as S
+from pushgrasp.dataset import schema as S
 from pushgrasp.envs.primitives import POKE_FLAT, grasp, poke, poke_pose, push
 from pushgrasp.envs.workcell import IKError, PhysicsError, Workcell
 

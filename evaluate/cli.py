@@ -119,7 +119,7 @@ class Episodes:
 
     def __init__(self, cfg: EvalConfig, task: str):
         from pushgrasp.assets.index import load_objects
-        from pushgrasp.collect.schema import TASK_IDS
+        from pushgrasp.dataset.schema import TASK_IDS
 
         self.objects = load_objects(cfg.objects).split(cfg.split)
         if not self.objects:
@@ -142,8 +142,8 @@ class Episodes:
 
 # ------------------------------------------------------------------ grasp
 def _grasp_choice(policy, chooser, cell, rgb, mask, prng):
-    from pushgrasp.collect import schema as S
     from pushgrasp.collect.episodes import mask_points, sample_on_mask
+    from pushgrasp.dataset import schema as S
 
     if policy == "random":
         xy, _ = sample_on_mask(cell, mask, prng)
@@ -159,8 +159,8 @@ def _grasp_choice(policy, chooser, cell, rgb, mask, prng):
 
 
 def eval_grasp(cfg, net, device, out: Path, bar) -> tuple[dict, list[dict]]:
-    from pushgrasp.collect import schema as S
     from pushgrasp.collect.episodes import Discard, object_mask
+    from pushgrasp.dataset import schema as S
     from pushgrasp.envs.primitives import grasp
     from pushgrasp.learn.policy import GraspChooser
 
@@ -218,8 +218,8 @@ def _draw_grasp(cell, rgb, xy, a):
 # ------------------------------------------------------------------ push
 def eval_push(cfg, net, norm, device, out: Path, bar) -> tuple[dict, list[dict]]:
     import torch
-    from pushgrasp.collect import schema as S
     from pushgrasp.collect.episodes import PUSH_REACH, Discard, push_window_center, sample_push
+    from pushgrasp.dataset import schema as S
     from pushgrasp.envs.primitives import push, yaw_of
     from pushgrasp.envs.workcell import IKError, PhysicsError
     from pushgrasp.learn.model import to_tensor
@@ -308,8 +308,8 @@ def _draw_push(cell, goal_rgb, action):
 # ------------------------------------------------------------------ poke
 def eval_poke(cfg, net, norm, device, bar) -> tuple[dict, list[dict]]:
     import torch
-    from pushgrasp.collect import schema as S
     from pushgrasp.collect.episodes import Discard, poke_episode
+    from pushgrasp.dataset import schema as S
     from pushgrasp.learn.model import to_tensor
 
     eps = Episodes(cfg, "poke")

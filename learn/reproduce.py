@@ -143,7 +143,7 @@ def points(figure: str, preset: Preset) -> list[Point]:
 
 def data_fingerprint(folders: tuple[str, ...]) -> list:
     """Names and sizes of the shards a run may read: a run is retrained when its data change."""
-    from pushgrasp.learn.data import shard_paths
+    from pushgrasp.dataset.reader import shard_paths
 
     rows = []
     for task in ("grasp", "push", "poke"):
@@ -235,7 +235,7 @@ def plan(sweep: Sweep) -> list[tuple[Point, int, str, object]]:
 
 def check_sizes(rows) -> None:
     """Raise DatasetError before any training when the data cannot serve the largest count of
-    a task in the sweep (reads through learn.data's cache: call inside ``cached()``)."""
+    a task in the sweep (reads through the dataset reader's cache: call inside ``cached()``)."""
     from pushgrasp.learn.train import load_training_data
 
     for task in ("grasp", "push", "poke"):
@@ -254,7 +254,7 @@ def _done(run_dir: Path) -> dict | None:
 def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
     """Train every run of the sweep that has not finished (at most ``stop_after`` of them),
     then write runs.csv, summary.json and the figures from every finished run."""
-    from pushgrasp.learn.data import cached
+    from pushgrasp.dataset.reader import cached
     from pushgrasp.learn.train import run
     from tqdm import tqdm
 
@@ -498,7 +498,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="write runs.csv, summary.json and the figures from the runs finished so far; train nothing")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    from pushgrasp.learn.data import DatasetError
+    from pushgrasp.dataset.reader import DatasetError
 
     try:
         sweep = Sweep(figures=FIGURES if a.figure == "all" else (a.figure,), data=tuple(a.data), out=a.out,

@@ -138,7 +138,7 @@ class TrainConfig:
 
 def _targets(task: str, d: dict) -> dict:
     """Arrays a task trains on: images and raw targets."""
-    from pushgrasp.collect import schema as S
+    from pushgrasp.dataset import schema as S
 
     if task == "grasp":
         return {"images": d[S.PATCH], "angle": d[S.ANGLE_INDEX].astype(np.int64),
@@ -211,9 +211,9 @@ def rare_successes(success: np.ndarray, share: float, stream: int) -> np.ndarray
 def load_training_data(cfg: TrainConfig) -> tuple[dict, dict, dict]:
     """(train, val, test): task -> arrays. train is drawn to the exact counts of ``cfg`` from the
     objects not held out; val (empty without ``val_share``) holds the held-out objects' rows."""
-    from pushgrasp.collect import schema as S
-    from pushgrasp.collect.schema import TASK_IDS
-    from pushgrasp.learn.data import DatasetError, load_task, shard_paths
+    from pushgrasp.dataset import schema as S
+    from pushgrasp.dataset.reader import DatasetError, load_task, shard_paths
+    from pushgrasp.dataset.schema import TASK_IDS
 
     train, val, test = {}, {}, {}
     for task, n in cfg.counts.items():
@@ -537,7 +537,7 @@ def main(argv: list[str] | None = None) -> int:
                         "(default: left out; their two images are the same)")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    from pushgrasp.learn.data import DatasetError
+    from pushgrasp.dataset.reader import DatasetError
 
     try:
         cfg = TrainConfig(data=tuple(a.data), out=a.out, n_grasp=a.n_grasp, n_push=a.n_push, n_poke=a.n_poke,

@@ -8,9 +8,9 @@ import time
 import h5py
 import numpy as np
 import pytest
-from pushgrasp.collect import schema as S
 from pushgrasp.collect.cli import CollectConfig, main, run
-from pushgrasp.learn.data import DatasetError, load_task
+from pushgrasp.dataset import schema as S
+from pushgrasp.dataset.reader import DatasetError, load_task
 
 
 def _collect(tmp_path, task, n=4, **kw):
@@ -25,11 +25,11 @@ def test_small_run_fields(tmp_path, task):
     d = load_task([tmp_path], task, "train")
     n = len(d[S.OBJECT_ID])
     assert n == summary["written"] > 0
-    for key, (kind, shape) in (S.REQUIRED[task] | S.COMMON).items():
-        assert d[key].shape[0] == n and d[key].ndim == 1 + len(shape)
-        assert all(s is None or s == got for s, got in zip(shape, d[key].shape[1:], strict=False))
-        dtype = d[key].dtype
-        assert dtype.kind in "iu" if kind == "i" else (dtype.kind == kind if len(kind) == 1 else dtype == kind), key
+    assert set(d) == set(S.required(task))  # no --save-images: every required field, no other
+    for key, field in S.required(task).items():
+        assert d[key].shape[0] == n and d[key].ndim == 1 + len(field.shape)
+        assert all(s is None or s == got for s, got in zip(field.shape, d[key].shape[1:], strict=False))
+        assert d[key].dtype.kind == "S" if field.dtype == "S" else d[key].dtype == np.dtype(field.dtype), key
     with h5py.File(next(tmp_path.glob(f"{task}-train-*.h5"))) as f:
         assert f.attrs["task"] == task and f.attrs["format_version"] == S.FORMAT_VERSION
     if task == "grasp":
@@ -58,7 +58,7 @@ def test_killed_run_resumes_to_the_same_data(tmp_path):
     args = ["--task", "grasp", "--n", "10", "--shard-size", "2", "--workers", "1"]
     _collect(tmp_path / "whole", "grasp", n=10)
     env = os.environ | {"PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen([sys.executable, "-m", "collect.cli", *args, "--out", str(tmp_path / "cut")], env=env)
+    proc = subprocess.Popen([sys.executable, "-m", "pushgrasp.collect.cli", *args, "--out", str(tmp_path / "cut")], env=env)
     deadline = time.time() + 120
     while not list((tmp_path / "cut").glob("grasp-train-*.h5")) and time.time() < deadline:
         time.sleep(0.05)
@@ -158,3 +158,33 @@ def test_pushes_aimed_at_a_flat_object_move_it(tmp_path):
     rows = [push_episode(cell, np.random.default_rng([seed, 3])) for seed in range(10)]
     assert all(r[S.ACTION][4] < 0.008 for r in rows)
     assert sum(int(r[S.CONTACT]) for r in rows) >= 8
+
+
+def test_writer_refuses_rows_off_the_contract(tmp_path):
+    from pushgrasp.dataset.writer import RowError, ShardWriter
+
+    _collect(tmp_path / "d", "grasp", n=2)
+    row = {k: v[0] for k, v in load_task([tmp_path / "d"], "grasp", "train").items()}
+    w = ShardWriter(tmp_path, "grasp", "train", 0, {})
+    w.add(row)
+    with pytest.raises(RowError, match="undeclared field"):
+        w.add(row | {"graps_xy": row[S.GRASP_XY]})
+    with pytest.raises(RowError, match="lacks the field"):
+        w.add({k: v for k, v in row.items() if k != S.SUCCESS})
+    with pytest.raises(RowError, match="'success' has dtype float64"):
+        w.add(row | {S.SUCCESS: 1.0})
+    with pytest.raises(RowError, match="'patch' has shape"):
+        w.add(row | {S.PATCH: row[S.PATCH][:32]})
+    with pytest.raises(RowError, match="one set of fields"):
+        w.add(row | {S.FULL_IMAGE: np.zeros((256, 256, 3), np.uint8)})
+    assert w.finalize().name == "grasp-train-00000.h5"
+    assert len(load_task([tmp_path], "grasp", "train")[S.SUCCESS]) == 1
+
+
+def test_dataset_format_doc_names_every_declared_field():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "dataset-format.md").read_text()
+    for task, fields in S.FIELDS.items():
+        for key in fields:
+            assert f"`{key}`" in doc, (task, key)

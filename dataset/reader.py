@@ -1,6 +1,6 @@
 """Reading shard folders into arrays, with the dataset contract checked.
 
-    >>> from learn.data import load_task
+    >>> from pushgrasp.dataset.reader import load_task
     >>> grasp = load_task(["data"], "grasp", "train")
     >>> grasp["patch"].shape, grasp["success"].mean()
 """
@@ -13,7 +13,8 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-from pushgrasp.collect import schema as S
+from pushgrasp.dataset import schema as S
+from pushgrasp.dataset.writer import shard_glob
 
 
 class DatasetError(ValueError):
@@ -26,7 +27,7 @@ def shard_paths(folders: list[str | Path], task: str, split: str) -> list[Path]:
         folder = Path(folder)
         if not folder.is_dir():
             raise DatasetError(f"data folder {folder} does not exist")
-        paths += sorted(folder.glob(f"{task}-{split}-*.h5"))
+        paths += sorted(folder.glob(shard_glob(task, split)))
     return paths
 
 
@@ -48,10 +49,7 @@ def check_shard(f: h5py.File, path: Path, task: str) -> None:
     if not f.attrs.get(S.ATTR_COMPLETE, False):
         raise DatasetError(f"{path} is not marked complete: it is a partial write; re-run collect")
     n = None
-    required = S.REQUIRED[task] | S.COMMON
-    if version == 1:  # grasp version 1: the same grasp fields, without the later common ones
-        required = {k: v for k, v in required.items() if k in S.REQUIRED_V1}
-    for key, (kind, shape) in required.items():
+    for key, field in S.required(task, version).items():
         if key not in f:
             raise DatasetError(f"{path} lacks the field {key!r}")
         ds = f[key]
@@ -59,14 +57,15 @@ def check_shard(f: h5py.File, path: Path, task: str) -> None:
             n = ds.shape[0]
         if ds.shape[0] != n:
             raise DatasetError(f"{path}: field {key!r} has {ds.shape[0]} rows, others {n}")
+        shape = field.shape
         if any(s is not None and s != d for s, d in zip(shape, ds.shape[1:], strict=False)) or \
                 len(ds.shape) - 1 != len(shape):
             raise DatasetError(f"{path}: field {key!r} has shape {ds.shape}, expected (N, {shape})")
-        ok = ds.dtype.kind == kind if len(kind) == 1 else ds.dtype == np.dtype(kind)
-        if kind == "i" and ds.dtype.kind in "iu":
-            ok = True
+        ok = ds.dtype.kind == "S" if field.dtype == "S" else ds.dtype == np.dtype(field.dtype)
+        if np.dtype("S" if field.dtype == "S" else field.dtype).kind == "i" and ds.dtype.kind in "iu":
+            ok = True  # any integer width reads as an index
         if not ok:
-            raise DatasetError(f"{path}: field {key!r} has dtype {ds.dtype}, expected {kind}")
+            raise DatasetError(f"{path}: field {key!r} has dtype {ds.dtype}, expected {field.dtype}")
 
 
 _memo: dict | None = None  # set inside cached(): (folders, task, split, fields) -> arrays
