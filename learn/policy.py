@@ -17,7 +17,7 @@ has less of the noise that an argmax over 1,152 scores otherwise picks out.
 from __future__ import annotations
 
 import numpy as np
-from pushgrasp.collect import schema as S
+from pushgrasp.dataset import schema as S
 
 CANDIDATES = 64  # grasp points scored per choice (x 18 angles each)
 
