@@ -13,7 +13,6 @@ vertices and faces and of the CoACD parameters: nothing is decomposed twice.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import hashlib
 import json
@@ -29,6 +28,7 @@ import trimesh
 from pushgrasp.assets import materials, procedural
 
 from pushgrasp import headless
+from pushgrasp.config import build, parser
 
 log = logging.getLogger(__name__)
 
@@ -45,14 +45,22 @@ SHIPPED = Path(__file__).resolve().parent / "objects"
 class CoacdParams:
     """CoACD settings, recorded with every result. See coacd.run_coacd."""
 
-    threshold: float = 0.08  # concavity tolerance; CoACD's default 0.05 costs ~3x more time
-    max_convex_hull: int = 12  # cap on parts per object, keeps contact cheap
+    threshold: float = 0.08
+    """CoACD's concavity tolerance; its default 0.05 costs about 3x more time."""
+    max_convex_hull: int = 12
+    """Most convex parts per object; fewer keep contact cheap."""
     preprocess_resolution: int = 30
+    """CoACD's voxel resolution of the manifold preprocessing."""
     resolution: int = 1000
+    """CoACD's sampling resolution of the Hausdorff distance."""
     mcts_nodes: int = 15
+    """CoACD's tree search: children per node."""
     mcts_iterations: int = 80
+    """CoACD's tree search: iterations."""
     mcts_max_depth: int = 2
+    """CoACD's tree search: depth."""
     seed: int = 0
+    """CoACD's random seed."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,8 +78,10 @@ class BuildConfig:
     cache: str = str(DEFAULT_CACHE)
     """Folder of cached CoACD results."""
     test_fraction: float = 0.2
-    """Imported sets: share of objects held out as novel test objects."""
+    """Imported sets: share of objects held out as novel test objects (1.0: all of them, to
+    evaluate on every imported object)."""
     coacd: CoacdParams = CoacdParams()
+    """CoACD settings (--coacd-threshold, --coacd-max-convex-hull, ...)."""
 
     def __post_init__(self):
         if self.source == "procedural" and self.n < 1:
@@ -80,8 +90,8 @@ class BuildConfig:
             raise ValueError(f"--source {self.source!r} is neither 'procedural' nor a folder")
         if self.workers < 0:
             raise ValueError(f"--workers must be >= 0 (0 = one per core), got {self.workers}")
-        if not 0.0 <= self.test_fraction < 1.0:
-            raise ValueError(f"--test-fraction must be in [0, 1), got {self.test_fraction}")
+        if not 0.0 <= self.test_fraction <= 1.0:
+            raise ValueError(f"--test-fraction must be in [0, 1], got {self.test_fraction}")
 
 
 class MeshRejected(ValueError):
@@ -194,7 +204,7 @@ def _build_one(job: dict) -> dict:
             mesh, scale = load_source_mesh(Path(job["path"]))
         except MeshRejected as err:
             return {"skipped": job["path"], "reason": str(err)}
-        source = str(job["path"])
+        source = job["source"]  # relative to the source folder: no path of the machine that built it
     parts, cached = decompose(mesh, cfg.coacd, Path(cfg.cache))
     material = materials.draw_material(rng)
     folder = Path(cfg.out) / "meshes" / job["object_id"]
@@ -236,9 +246,28 @@ def _jobs(cfg: BuildConfig) -> list[dict]:
         digest = hashlib.sha256(f"{cfg.seed}:{rel}".encode()).hexdigest()
         split = "test" if int(digest[:8], 16) / 2**32 < cfg.test_fraction else "train"
         stem = "".join(c if c.isalnum() else "_" for c in path.stem)[:40]
-        jobs.append({"cfg": cfg, "path": str(path), "seed": int(digest[8:16], 16),
+        jobs.append({"cfg": cfg, "path": str(path), "source": rel, "seed": int(digest[8:16], 16),
                      "object_id": f"{stem}_{digest[:6]}", "split": split})
     return jobs
+
+
+def recorded_config(cfg: BuildConfig) -> dict:
+    """What decided the objects, for objects.json: not where they were written, the cache or the
+    workers, and for an import the source folder's name, not its path."""
+    d = json.loads(json.dumps(dataclasses.asdict(cfg)))
+    for k in ("out", "cache", "workers"):
+        d.pop(k)
+    if cfg.source != "procedural":
+        d["source"] = Path(cfg.source).resolve().name
+    return d
+
+
+def _write_index(cfg: BuildConfig, out: Path, objects: list[dict]) -> None:
+    config = recorded_config(cfg)
+    index = {"index_version": INDEX_VERSION, "source": config["source"], "config": config, "objects": objects}
+    tmp = out / (INDEX_NAME + ".tmp")
+    tmp.write_text(json.dumps(index, indent=1))
+    os.replace(tmp, out / INDEX_NAME)
 
 
 def run(cfg: BuildConfig) -> dict:
@@ -268,15 +297,8 @@ def run(cfg: BuildConfig) -> dict:
     for s in skipped:
         log.warning("skipped %s: %s", s["skipped"], s["reason"])
     objects = [{k: v for k, v in r.items() if k != "cached"} for r in results]
-    index = {
-        "index_version": INDEX_VERSION,
-        "source": cfg.source,
-        "config": json.loads(json.dumps(dataclasses.asdict(cfg))),
-        "objects": objects,
-    }
-    tmp = out / (INDEX_NAME + ".tmp")
-    tmp.write_text(json.dumps(index, indent=1))
-    os.replace(tmp, out / INDEX_NAME)
+    if objects:  # a build that made nothing leaves an existing index as it was
+        _write_index(cfg, out, objects)
     return {
         "imported": len(results),
         "skipped": skipped,
@@ -290,19 +312,11 @@ def run(cfg: BuildConfig) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     headless()  # before mujoco loads
-    p = argparse.ArgumentParser(prog="build-assets", description=__doc__.split("\n\n")[0])
-    p.add_argument("--source", required=True, help="'procedural' or a folder of mesh files")
-    p.add_argument("--out", required=True, help="output folder of the object set")
-    p.add_argument("--n", type=int, default=100, help="procedural objects to make")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=0, help="0 = one per core")
-    p.add_argument("--cache", default=str(DEFAULT_CACHE), help="CoACD result cache folder")
-    p.add_argument("--test-fraction", type=float, default=0.2)
+    p = parser(BuildConfig, prog="build-assets", description=__doc__.split("\n\n")[0])
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
     try:
-        cfg = BuildConfig(source=args.source, out=args.out, n=args.n, seed=args.seed,
-                          workers=args.workers, cache=args.cache, test_fraction=args.test_fraction)
+        cfg = build(BuildConfig, args)
     except ValueError as err:
         print(f"build-assets: error: {err}", file=sys.stderr)
         return 2

@@ -1,6 +1,6 @@
 """Reading an object set's index, ``objects.json`` (written by ``build-assets``).
 
-    >>> from assets.index import load_objects
+    >>> from pushgrasp.assets.index import load_objects
     >>> objects = load_objects()          # the shipped default set
     >>> [o.object_id for o in objects.split("test")][:3]
 """
@@ -8,12 +8,13 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 from pathlib import Path
 
 from pushgrasp.assets.build import INDEX_NAME, INDEX_VERSION, SHIPPED
 
-SPLITS = ("train", "test")
+SPLITS = ("train", "test", "all")  # "all": every object of the set, whatever its split
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,11 +37,13 @@ class ObjectEntry:
 class ObjectSet:
     root: Path
     objects: tuple[ObjectEntry, ...]
+    index_hash: str = ""
+    """First 24 hex digits of the SHA-256 of objects.json: what identifies the set."""
 
     def split(self, name: str) -> tuple[ObjectEntry, ...]:
         if name not in SPLITS:
-            raise ValueError(f"unknown split {name!r}; choose one of {SPLITS}")
-        return tuple(o for o in self.objects if o.split == name)
+            raise ValueError(f"unknown split {name!r}; choose one of {', '.join(SPLITS)}")
+        return tuple(o for o in self.objects if name == "all" or o.split == name)
 
     def by_id(self, object_id: str) -> ObjectEntry:
         for o in self.objects:
@@ -64,7 +67,8 @@ def load_objects(root: str | Path | None = None) -> ObjectSet:
             f"{root} has no {INDEX_NAME}: it is not an object set. Build one with "
             f"'build-assets --source procedural --out {root}' or 'build-assets --source MESH_FOLDER --out {root}'"
         )
-    index = json.loads(path.read_text())
+    raw = path.read_bytes()
+    index = json.loads(raw)
     if index.get("index_version") != INDEX_VERSION:
         raise ValueError(f"{path} has index_version {index.get('index_version')!r}, expected {INDEX_VERSION}; rebuild it")
     objects = tuple(
@@ -78,4 +82,4 @@ def load_objects(root: str | Path | None = None) -> ObjectSet:
     )
     if not objects:
         raise ValueError(f"{path} lists no objects")
-    return ObjectSet(root=root, objects=objects)
+    return ObjectSet(root=root, objects=objects, index_hash=hashlib.sha256(raw).hexdigest()[:24])

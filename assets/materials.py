@@ -1,7 +1,7 @@
 """Material classes: one draw sets an object's look, its density, friction and contact softness.
 
     >>> import numpy as np
-    >>> from assets.materials import draw_material
+    >>> from pushgrasp.assets.materials import draw_material
     >>> draw_material(np.random.default_rng(0))["name"]
 
 The poke task only teaches something if the tactile response differs between objects in a

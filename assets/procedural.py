@@ -1,7 +1,7 @@
 """Procedural non-convex objects for the workcell, made with trimesh.
 
     >>> import numpy as np
-    >>> from assets.procedural import make_object
+    >>> from pushgrasp.assets.procedural import make_object
     >>> mesh, info = make_object(np.random.default_rng(0))
     >>> info["family"], mesh.is_watertight
 

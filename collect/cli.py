@@ -10,7 +10,6 @@ depend on ``--workers`` and an interrupted run resumes by writing only missing s
 
 from __future__ import annotations
 
-import argparse
 import collections
 import dataclasses
 import json
@@ -25,6 +24,7 @@ import numpy as np
 from pushgrasp.dataset.writer import run_record_name, shard_glob, shard_name, summary_name
 
 from pushgrasp import headless
+from pushgrasp.config import build, parser
 
 log = logging.getLogger(__name__)
 
@@ -32,15 +32,15 @@ log = logging.getLogger(__name__)
 @dataclasses.dataclass(frozen=True)
 class CollectConfig:
     task: str
-    """'grasp', 'push' or 'poke'."""
+    """grasp, push or poke."""
     n: int
     """Episodes to run (discarded ones count: a shard holds at most shard_size rows)."""
-    out: str
+    out: str = "data"
     """Output folder; several tasks and splits may share one."""
     objects: str | None = None
     """Object set folder (default: the shipped set)."""
     split: str = "train"
-    """Which objects: 'train', or 'test' (novel objects, for evaluation)."""
+    """Which objects: train, test (novel objects, for evaluation) or all; names the shards."""
     workers: int = 0
     """Processes; 0 = one per core. Does not change the data."""
     seed: int = 0
@@ -63,8 +63,8 @@ class CollectConfig:
             raise ValueError(f"unknown task {self.task!r}; choose one of {', '.join(TASKS)}")
         if self.n < 1:
             raise ValueError(f"--n must be at least 1, got {self.n}")
-        if self.split not in ("train", "test"):
-            raise ValueError(f"--split must be 'train' or 'test', got {self.split!r}")
+        if self.split not in ("train", "test", "all"):
+            raise ValueError(f"--split must be 'train', 'test' or 'all', got {self.split!r}")
         if self.workers < 0:
             raise ValueError(f"--workers must be >= 0 (0 = one per core), got {self.workers}")
         if self.shard_size < 1:
@@ -73,11 +73,14 @@ class CollectConfig:
             raise ValueError(f"--model chooses grasps; it does not apply to --task {self.task}")
 
     def data_fields(self) -> dict:
-        """The fields that decide the data; workers and overwrite do not."""
+        """The fields that decide the data; where they go, workers and overwrite do not. The
+        object set is recorded by the hash of its index, wherever its folder lies."""
+        from pushgrasp.assets.index import load_objects
+
         d = dataclasses.asdict(self)
-        for k in ("workers", "overwrite"):
+        for k in ("out", "workers", "overwrite"):
             d.pop(k)
-        d["objects"] = str(Path(self.objects).resolve()) if self.objects else "shipped"
+        d["objects"] = load_objects(self.objects).index_hash
         from pushgrasp.dataset.schema import FORMAT_VERSION
 
         d["format_version"] = FORMAT_VERSION  # shards of another version are never resumed into
@@ -94,20 +97,28 @@ class CollectConfig:
 _WORKER: dict = {}
 
 
-def _init_worker(objects_root: str | None, split: str, model: str | None = None) -> None:
+def _init_worker(objects_root: str | None, split: str, task: str, model: str | None = None) -> None:
     from pushgrasp.assets.index import load_objects
+    from pushgrasp.envs.workcell import Workcell
 
     _WORKER["objects"] = load_objects(objects_root).split(split)
     _WORKER["cells"] = {}
-    _WORKER["episode_args"] = {}
-    if model is not None:
-        import torch
-        from pushgrasp.learn.checkpoint import load
-        from pushgrasp.learn.policy import GraspChooser
+    _WORKER["identity"] = Workcell(None).identity()  # the scene without an object: the same for every shard
+    _WORKER["policy"] = _policy(task, model)
 
-        torch.set_num_threads(1)  # one process per core already
-        net, _ = load(model)
-        _WORKER["episode_args"] = {"choose": GraspChooser(net)}
+
+def _policy(task: str, model: str | None):
+    """The policy that chooses each episode's action: the registry's random one, or (grasp,
+    ``--model``) the trained model's choice."""
+    from pushgrasp.episodes.policies import make
+
+    if model is None:
+        return make(task, "random")
+    import torch
+    from pushgrasp.learn.checkpoint import load
+
+    torch.set_num_threads(1)  # one process per core already
+    return make(task, "model", net=load(model)[0])
 
 
 def _cell(obj):
@@ -121,9 +132,9 @@ def _cell(obj):
 
 def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
     cfg, index, out, fields = args
-    from pushgrasp.collect.episodes import EPISODES, Discard, episode_seed
     from pushgrasp.dataset import schema as S
     from pushgrasp.dataset.writer import ShardWriter
+    from pushgrasp.episodes.tasks import EPISODES, Discard, episode_seed
 
     objects = _WORKER["objects"]
     first = index * cfg.shard_size
@@ -141,7 +152,7 @@ def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
         cell = _cell(obj)
         s0, n0 = cell.step_seconds, cell.n_steps
         try:
-            row = EPISODES[cfg.task](cell, rng, cfg.save_images, **_WORKER["episode_args"])
+            row = EPISODES[cfg.task](cell, rng, _WORKER["policy"], cfg.save_images)
         except Discard as err:
             discarded[str(err)] += 1
             continue
@@ -155,7 +166,8 @@ def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
     stats = {"episodes": last - first, "rows": len(writer.rows), "successes": successes,
              "discarded": dict(discarded), "seconds": time.perf_counter() - t0,
              "step_seconds": step_s, "physics_steps": steps}
-    writer.attrs = {S.ATTR_CONFIG: fields, S.ATTR_STATS: stats, S.ATTR_FIRST_EPISODE: first}
+    inputs = {"object_index_hash": fields["objects"], **_WORKER["identity"]}
+    writer.attrs = {S.ATTR_CONFIG: fields, S.ATTR_STATS: stats, S.ATTR_FIRST_EPISODE: first, S.ATTR_INPUTS: inputs}
     writer.finalize()
     return {"shard": writer.path.name, **stats}
 
@@ -212,10 +224,10 @@ def run(cfg: CollectConfig) -> dict:
     if not objects:
         raise ValueError(f"the object set has no {cfg.split!r} objects")
     if cfg.model is not None:  # a wrong checkpoint fails here, not in every worker
+        from pushgrasp.episodes.policies import make
         from pushgrasp.learn.checkpoint import load
-        from pushgrasp.learn.policy import GraspChooser
 
-        GraspChooser(load(cfg.model)[0])
+        make("grasp", "model", net=load(cfg.model)[0])
     fields = cfg.data_fields()  # once: with --model it hashes the checkpoint
     out = _prepare_out(cfg, fields)
     n_shards = -(-cfg.n // cfg.shard_size)
@@ -241,12 +253,12 @@ def run(cfg: CollectConfig) -> dict:
 
     jobs = [(cfg, i, str(out), fields) for i in todo]
     if workers == 1:
-        _init_worker(cfg.objects, cfg.split, cfg.model)
+        _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model)
         for job in jobs:
             record(_run_shard(job))
     elif jobs:
         ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg.objects, cfg.split, cfg.model)) as pool:
+        with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg.objects, cfg.split, cfg.task, cfg.model)) as pool:
             for r in pool.imap_unordered(_run_shard, jobs):
                 record(r)
     bar.close()
@@ -277,25 +289,11 @@ def run(cfg: CollectConfig) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     headless()  # before mujoco loads
-    p = argparse.ArgumentParser(prog="collect", description=__doc__.split("\n\n")[0])
-    p.add_argument("--task", required=True, help="grasp, push or poke")
-    p.add_argument("--n", type=int, required=True, help="episodes to run")
-    p.add_argument("--out", default="data", help="output folder (default: data)")
-    p.add_argument("--objects", default=None, help="object set folder (default: the shipped set)")
-    p.add_argument("--split", default="train", help="train or test objects")
-    p.add_argument("--workers", type=int, default=0, help="processes, 0 = one per core")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--shard-size", type=int, default=200)
-    p.add_argument("--save-images", action="store_true", help="also store full 256x256 frames")
-    p.add_argument("--overwrite", action="store_true")
-    p.add_argument("--model", default=None, metavar="RUN",
-                   help="grasp only: let this trained model choose each grasp (a second stage of data)")
+    p = parser(CollectConfig, prog="collect", description=__doc__.split("\n\n")[0])
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
-        cfg = CollectConfig(task=args.task, n=args.n, out=args.out, objects=args.objects, split=args.split,
-                            workers=args.workers, seed=args.seed, shard_size=args.shard_size,
-                            save_images=args.save_images, overwrite=args.overwrite, model=args.model)
+        cfg = build(CollectConfig, args)
         s = run(cfg)
     except (ValueError, FileNotFoundError) as err:
         print(f"collect: error: {err}", file=sys.stderr)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pushgrasp.envs.workcell import FINGER_CLOSED, FINGER_OPEN, HOME_Q, TCP_TO_TIP, Workcell
+from pushgrasp.envs.workcell import HOME_Q, TCP_TO_TIP, Workcell
 
 APPROACH_Z = 0.17  # m, tcp height before descending; fingertips then clear a 0.12 m object
 GRASP_TIP_Z = 0.0005  # m, height of the probe (the fingers' lowest point) when they close;
@@ -35,7 +35,7 @@ POKE_DEPTH = 0.002  # m, commanded travel past that surface: less than the 3 mm 
 # probe's tip leads the finger box, so the box never touches what the probe presses
 POKE_TRAVEL = POKE_START + POKE_DEPTH  # m, commanded travel of the probe over the press
 POKE_SAMPLES = 50  # force samples of a press, at constant speed
-POKE_TICK_STEPS = 5  # physics steps per force sample: 10 ms at the 2 ms step
+POKE_TICK = 0.01  # s, between force samples
 POKE_FORCE_LIMIT = 15.0  # N, the press stops descending at this force
 POKE_CONTACT = 0.05  # N, force above which a sample counts as in contact
 POKE_FLAT = 0.0015  # m, largest height difference under the probe's disk: a spot flatter than this
@@ -105,9 +105,9 @@ def grasp(cell: Workcell, x: float, y: float, theta: float) -> GraspOutcome:
     meet). The arm goes home afterwards and the object falls back.
     """
     z0 = cell.object_pose()[2]
-    cell.gripper(FINGER_OPEN, duration=0.0)
+    cell.gripper(cell.finger_open, duration=0.0)
     q = _descend_to(cell, x, y, GRASP_TIP_Z + TCP_TO_TIP, theta, duration=0.35)
-    cell.gripper(FINGER_CLOSED, duration=0.25)
+    cell.gripper(cell.finger_closed, duration=0.25)
     path = np.array([q, cell.solve_ik([x, y, LIFT_Z], theta, seed=q)])
     cell.follow(path, 0.3)
     cell.run(0.1)
@@ -137,7 +137,7 @@ def push(cell: Workcell, x_start: float, y_start: float, x_final: float, y_final
     direction = np.array([x_final - x_start, y_final - y_start])
     length = float(np.linalg.norm(direction))
     yaw = float(np.arctan2(direction[1], direction[0]) + np.pi / 2)
-    cell.gripper(FINGER_CLOSED, duration=0.0)
+    cell.gripper(cell.finger_closed, duration=0.0)
     cell.set_arm(cell.data.qpos[cell.arm_qpos], open_gripper=False)
     tcp_z = z + TCP_TO_TIP
     q = _descend_to(cell, x_start, y_start, tcp_z, yaw, duration=0.3)
@@ -185,12 +185,12 @@ def _footprints(cell: Workcell) -> list[tuple[np.ndarray, np.ndarray, float]]:
     out = []
     for name, side in (("finger_l", 1.0), ("finger_r", -1.0)):
         g = m.geom(name).id
-        centre_y = side * (FINGER_OPEN + abs(m.geom_pos[g][1])) - (FINGER_OPEN + m.geom_pos[probe][1])
+        centre_y = side * (cell.finger_open + abs(m.geom_pos[g][1])) - (cell.finger_open + m.geom_pos[probe][1])
         out.append((np.array([0.0, centre_y]), m.geom_size[g][:2].copy(),
                     float(tip - (m.geom_pos[g][2] + m.geom_size[g][2]))))
     palm = m.geom("palm").id
     finger_origin = m.body_pos[m.body("finger_l").id][2]  # the finger bodies hang this far below the hand
-    out.append((np.array([0.0, -(FINGER_OPEN + m.geom_pos[probe][1])]), m.geom_size[palm][:2].copy(),
+    out.append((np.array([0.0, -(cell.finger_open + m.geom_pos[probe][1])]), m.geom_size[palm][:2].copy(),
                 float(finger_origin + tip - (m.geom_pos[palm][2] + m.geom_size[palm][2]))))
     return out
 
@@ -304,7 +304,7 @@ def poke(cell: Workcell, x: float, y: float, pose: PokePose | None = None) -> Po
             raise ValueError(f"({x:.3f}, {y:.3f}) m is no spot to poke: not flat under the probe, "
                              "or no hand orientation keeps the rest of the gripper clear")
     dt = cell.model.opt.timestep
-    cell.gripper(FINGER_OPEN, duration=0.0)
+    cell.gripper(cell.finger_open, duration=0.0)
     start = pose.surface_z + POKE_START
     q = _descend_to(cell, x, y, start, pose.yaw, duration=0.3, site="probe_tip", straight=True)
     bottom = cell.solve_ik([x, y, start - POKE_TRAVEL], pose.yaw, seed=q, site="probe_tip", flip=False)
@@ -317,12 +317,12 @@ def poke(cell: Workcell, x: float, y: float, pose: PokePose | None = None) -> Po
         depth.append((len(force) * dz - POKE_START) * 1000.0)
         return force[-1] >= POKE_FORCE_LIMIT
 
-    stopped = cell.follow(np.array([q, bottom]), POKE_SAMPLES * POKE_TICK_STEPS * dt,
-                          on_tick=sample, linear=True, tick_steps=POKE_TICK_STEPS)
+    stopped = cell.follow(np.array([q, bottom]), POKE_SAMPLES * cell.ticks(POKE_TICK) * dt,
+                          on_tick=sample, linear=True, tick_steps=cell.ticks(POKE_TICK))
     if stopped:  # hold the reached target; the commanded depth stays where it stopped
         held = depth[-1]
         while len(force) < POKE_SAMPLES:
-            cell.step(POKE_TICK_STEPS)
+            cell.step(cell.ticks(POKE_TICK))
             force.append(cell.touch()["probe"])
             depth.append(held)
     force_a, depth_a = np.array(force, dtype=np.float32), np.array(depth, dtype=np.float32)

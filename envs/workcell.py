@@ -1,8 +1,8 @@
 """The Baxter-like workcell: arm, gripper, fingertip force, table, overhead camera, one object.
 
     >>> import numpy as np
-    >>> from assets.index import load_objects
-    >>> from envs.workcell import Workcell
+    >>> from pushgrasp.assets.index import load_objects
+    >>> from pushgrasp.envs.workcell import Workcell
     >>> cell = Workcell(load_objects().objects[0])
     >>> cell.reset(np.random.default_rng(0))
     >>> rgb = cell.render_rgb()                      # (256, 256, 3) uint8, arm out of view
@@ -15,6 +15,7 @@ a push or a poke is.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import os
 import time
@@ -33,9 +34,7 @@ log = logging.getLogger(__name__)
 ASSETS = Path(__file__).resolve().parent.parent / "assets" / "baxter"
 ARM_JOINTS = ("s0", "s1", "e0", "e1", "w0", "w1", "w2")
 FINGER_JOINTS = ("finger_l", "finger_r")
-CONTROL_STEPS = 10  # physics steps per control tick: 10 x 2 ms = 20 ms (50 Hz)
-FINGER_OPEN = 0.045  # m, each finger's travel from the centre line when open
-FINGER_CLOSED = 0.0  # m
+CONTROL_TICK = 0.02  # s, between changes of the servo targets (50 Hz)
 IMAGE_SIZE = 256  # px, full overhead frame
 TCP_TO_TIP = 0.018  # m, from the tcp site down to the lowest point of the fingers (probe)
 # A posture with the hand above the table centre pointing down; IK starts here and its
@@ -173,6 +172,9 @@ class Workcell:
         self.object_qpos = m.jnt_qposadr[m.joint("object").id] if obj is not None else -1
         self.object_geoms = {g for g in range(m.ngeom) if m.geom_bodyid[g] == self.object_body}
         self.table_geom = m.geom("table").id
+        finger = m.jnt_range[m.joint(FINGER_JOINTS[0]).id]
+        self.finger_closed, self.finger_open = float(finger[0]), float(finger[1])  # m, from the centre line
+        self.control_steps = self.ticks(CONTROL_TICK)
         self.image_size = image_size
         self._renderer: OffscreenRenderer | None = None
         self._frame: tuple | None = None  # geom poses drawn, rgb, height
@@ -226,10 +228,29 @@ class Workcell:
         d.qvel[self.arm_dof] = 0
         d.ctrl[self.arm_act] = q
         if open_gripper is not None:
-            w = FINGER_OPEN if open_gripper else FINGER_CLOSED
+            w = self.finger_open if open_gripper else self.finger_closed
             d.qpos[self.finger_qpos] = w
             d.ctrl[self.finger_act] = w
         mujoco.mj_forward(self.model, d)
+
+    def ticks(self, seconds: float) -> int:
+        """Physics steps in ``seconds`` at the model's timestep (at least one)."""
+        return max(1, int(round(seconds / self.model.opt.timestep)))
+
+    def identity(self) -> dict:
+        """What identifies the scene, for a shard's ``inputs``: the hash of the robot's and the
+        scene's MJCF files, the timestep, and the overhead camera."""
+        h = hashlib.sha256()
+        for name in sorted(p.name for p in ASSETS.glob("*.xml")):
+            h.update(name.encode() + b"\0" + (ASSETS / name).read_bytes())
+        return {"scene_hash": h.hexdigest()[:24], "timestep": float(self.model.opt.timestep),
+                "camera": {"name": "overhead", "position": [round(float(v), 6) for v in self.camera.t],
+                           "fovy_deg": float(self.model.cam_fovy[self.model.camera("overhead").id]),
+                           "image_size": self.image_size}}
+
+    def table_half_size(self) -> np.ndarray:
+        """(2,) m, half the table top's sides, from the table geom."""
+        return self.model.geom_size[self.table_geom][:2].copy()
 
     def object_pose(self) -> np.ndarray:
         """(7,) object position (m) and quaternion (w, x, y, z) in the table frame."""
@@ -291,7 +312,7 @@ class Workcell:
 
     def follow(self, waypoints: np.ndarray, duration: float,
                on_tick: Callable[[], bool | None] | None = None, linear: bool = False,
-               tick_steps: int = CONTROL_STEPS) -> bool:
+               tick_steps: int | None = None) -> bool:
         """Play joint waypoints (K, 7) rad back over ``duration`` s.
 
         Timing is min-jerk (smooth start and stop), or constant speed along the path when
@@ -303,6 +324,7 @@ class Workcell:
         target). Returns whether it was stopped early.
         """
         waypoints = np.atleast_2d(waypoints)
+        tick_steps = tick_steps or self.control_steps
         ticks = max(1, int(round(duration / (tick_steps * self.model.opt.timestep))))
         s = np.arange(1, ticks + 1) / ticks
         if not linear:

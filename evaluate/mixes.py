@@ -13,13 +13,14 @@ resamples objects (their episodes together). Results go to SWEEP/closed-loop-OBJ
 
 from __future__ import annotations
 
-import argparse
 import csv
+import dataclasses
 import json
 import sys
 from pathlib import Path
 
 from pushgrasp import headless
+from pushgrasp.config import build, parser
 
 
 def models(sweep: Path, total: int, fig7: bool) -> dict[str, dict[int, Path]]:
@@ -38,69 +39,109 @@ def models(sweep: Path, total: int, fig7: bool) -> dict[str, dict[int, Path]]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    headless()  # before mujoco loads
-    from pushgrasp.evaluate.cli import EvalConfig, difference_by_object, mcnemar, wilson
+@dataclasses.dataclass(frozen=True)
+class MixesConfig:
+    sweep: str
+    """A reproduce --out folder (its runs.csv: 'reproduce ... --summarise' writes it)."""
+    total: int = 5000
+    """The total whose grasp models are compared."""
+    episodes: int = 200
+    """Episodes per model; every model meets the same ones."""
+    objects: str | None = None
+    """Object set folder (default: the shipped one)."""
+    split: str = "test"
+    """Which objects: test, train or all."""
+    seed: int = 0
+    """Seed of the evaluation episodes."""
+    fig7: bool = False
+    """Also Fig. 7's grasp mixes (when --total is its total)."""
+
+    def __post_init__(self):
+        if not (Path(self.sweep) / "runs.csv").is_file():
+            raise ValueError(f"{Path(self.sweep) / 'runs.csv'} does not exist; 'reproduce FIGURE --data DIR --out "
+                             f"{self.sweep} --summarise' writes it from the finished runs")
+        if self.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
+
+
+def _outcomes(cfg: MixesConfig, found: dict) -> dict[str, dict[int, list]]:
+    """condition -> fold -> [(success, object id)] per episode, in episode order."""
+    from pushgrasp.evaluate.cli import EvalConfig
     from pushgrasp.evaluate.cli import run as evaluate
 
-    p = argparse.ArgumentParser(prog="python -m pushgrasp.evaluate.mixes", description=__doc__.split("\n\n")[0])
-    p.add_argument("--sweep", required=True, help="a reproduce --out folder")
-    p.add_argument("--total", type=int, default=5000)
-    p.add_argument("--episodes", type=int, default=200)
-    p.add_argument("--objects", default=None, help="object set (default: the shipped one)")
-    p.add_argument("--split", default="test")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--fig7", action="store_true", help="also Fig. 7's grasp mixes (when --total is its total)")
-    a = p.parse_args(argv)
-    sweep = Path(a.sweep)
-    if not (sweep / "runs.csv").is_file():
-        print(f"evaluate.mixes: error: {sweep / 'runs.csv'} does not exist; 'reproduce FIGURE --data DIR --out "
-              f"{sweep} --summarise' writes it from the finished runs", file=sys.stderr)
-        return 2
-    found = models(sweep, a.total, a.fig7)
-    if "task-specific" not in found or len(found) < 2:
-        print(f"evaluate.mixes: error: {sweep / 'runs.csv'} has no finished task-specific and multitask grasp "
-              f"runs at total {a.total}", file=sys.stderr)
-        return 2
-    name = Path(a.objects).name if a.objects else "shipped"
+    name = Path(cfg.objects).name if cfg.objects else "shipped"
     outcomes: dict[str, dict[int, list]] = {}
     for condition, folds in found.items():
         for fold, ckpt in sorted(folds.items()):
-            cfg = EvalConfig(checkpoint=str(ckpt), task="grasp", episodes=a.episodes, objects=a.objects,
-                             split=a.split, seed=a.seed, baselines=(), rollout_images=0,
-                             out=str(ckpt.parent / f"eval-{name}-{a.split}"))
-            evaluate(cfg)
-            with open(Path(cfg.out) / "episodes.csv") as f:
+            ecfg = EvalConfig(checkpoint=str(ckpt), task="grasp", episodes=cfg.episodes, objects=cfg.objects,
+                              split=cfg.split, seed=cfg.seed, baselines=(), rollout_images=0,
+                              out=str(ckpt.parent / f"eval-{name}-{cfg.split}"))
+            evaluate(ecfg)
+            with open(Path(ecfg.out) / "episodes.csv") as f:
                 rows = sorted((r for r in csv.DictReader(f) if r["policy"] == "model"), key=lambda r: int(r["episode"]))
             outcomes.setdefault(condition, {})[fold] = [(int(r["success"]), r["object_id"]) for r in rows]
-    report = {"sweep": str(sweep), "total": a.total, "episodes": a.episodes, "objects": name, "split": a.split,
-              "seed": a.seed, "conditions": {}}
-    base = outcomes["task-specific"]
+    return outcomes
+
+
+def _entry(folds: dict, base: dict, condition: str) -> dict:
+    from pushgrasp.evaluate.stats import difference_by_object, mcnemar, wilson
+
+    wins = [s for fold in folds.values() for s, _ in fold]
+    entry = {"per_fold": {f: sum(s for s, _ in v) / len(v) for f, v in folds.items()},
+             "success_rate": sum(wins) / len(wins), "trials": len(wins), "ci95": wilson(sum(wins), len(wins))}
+    common = sorted(set(folds) & set(base))
+    if condition != "task-specific" and common:
+        model = [s for f in common for s, _ in folds[f]]
+        other = [s for f in common for s, _ in base[f]]
+        objects = [o for f in common for _, o in base[f]]
+        entry["lead"] = difference_by_object(model, other, objects)
+        entry["mcnemar_per_fold"] = {f: mcnemar([s for s, _ in folds[f]], [s for s, _ in base[f]])["p_value"]
+                                     for f in common}
+    return entry
+
+
+def _row(condition: str, entry: dict) -> str:
+    lead = ps = ""
+    if "lead" in entry:
+        lo, hi = entry["lead"]["ci95_by_object"]
+        lead = f"{100 * entry['lead']['difference']:+.1f} pts [{100 * lo:+.1f}, {100 * hi:+.1f}]"
+        ps = ", ".join(f"{v:.2f}" for v in entry["mcnemar_per_fold"].values())
+    per = ", ".join(f"{100 * v:.1f}%" for v in entry["per_fold"].values())
+    lo, hi = entry["ci95"]
+    return (f"| {condition} | {len(entry['per_fold'])} | {per} | {100 * entry['success_rate']:.1f}% [{100 * lo:.1f}, "
+            f"{100 * hi:.1f}] | {lead} | {ps} |")
+
+
+def run(cfg: MixesConfig) -> dict:
+    """Evaluate every fold's models; writes SWEEP/closed-loop-OBJECTS-SPLIT.json, returns the report."""
+    sweep = Path(cfg.sweep)
+    found = models(sweep, cfg.total, cfg.fig7)
+    if "task-specific" not in found or len(found) < 2:
+        raise ValueError(f"{sweep / 'runs.csv'} has no finished task-specific and multitask grasp runs at "
+                         f"total {cfg.total}")
+    outcomes = _outcomes(cfg, found)
+    name = Path(cfg.objects).name if cfg.objects else "shipped"
+    report = {"sweep": str(sweep), "total": cfg.total, "episodes": cfg.episodes, "objects": name,
+              "split": cfg.split, "seed": cfg.seed,
+              "conditions": {c: _entry(f, outcomes["task-specific"], c) for c, f in outcomes.items()}}
+    (sweep / f"closed-loop-{name}-{cfg.split}.json").write_text(json.dumps(report, indent=1))
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    headless()  # before mujoco loads
+    p = parser(MixesConfig, prog="python -m pushgrasp.evaluate.mixes", description=__doc__.split("\n\n")[0])
+    a = p.parse_args(argv)
+    try:
+        report = run(build(MixesConfig, a))
+    except (ValueError, FileNotFoundError) as err:
+        print(f"evaluate.mixes: error: {err}", file=sys.stderr)
+        return 2
     print("| condition | folds | success per fold | pooled success [95% Wilson] | lead over task-specific, "
           "pooled [95% over objects] | McNemar p per fold |")
     print("| --- | --- | --- | --- | --- | --- |")
-    for condition, folds in outcomes.items():
-        wins = [s for fold in folds.values() for s, _ in fold]
-        entry = {"per_fold": {f: sum(s for s, _ in v) / len(v) for f, v in folds.items()},
-                 "success_rate": sum(wins) / len(wins), "trials": len(wins), "ci95": wilson(sum(wins), len(wins))}
-        lead, ps = "", ""
-        common = sorted(set(folds) & set(base))
-        if condition != "task-specific" and common:
-            model = [s for f in common for s, _ in folds[f]]
-            other = [s for f in common for s, _ in base[f]]
-            objects = [o for f in common for _, o in base[f]]
-            entry["lead"] = difference_by_object(model, other, objects)
-            entry["mcnemar_per_fold"] = {f: mcnemar([s for s, _ in folds[f]], [s for s, _ in base[f]])["p_value"]
-                                         for f in common}
-            lo, hi = entry["lead"]["ci95_by_object"]
-            lead = f"{100 * entry['lead']['difference']:+.1f} pts [{100 * lo:+.1f}, {100 * hi:+.1f}]"
-            ps = ", ".join(f"{v:.2f}" for v in entry["mcnemar_per_fold"].values())
-        report["conditions"][condition] = entry
-        per = ", ".join(f"{100 * v:.1f}%" for v in entry["per_fold"].values())
-        lo, hi = entry["ci95"]
-        print(f"| {condition} | {len(folds)} | {per} | {100 * entry['success_rate']:.1f}% [{100 * lo:.1f}, "
-              f"{100 * hi:.1f}] | {lead} | {ps} |")
-    (sweep / f"closed-loop-{name}-{a.split}.json").write_text(json.dumps(report, indent=1))
+    for condition, entry in report["conditions"].items():
+        print(_row(condition, entry))
     return 0
 
 

@@ -1,6 +1,6 @@
 """Privileged predictors: how much of the push and poke labels any image model could explain.
 
-    >>> from learn.ceilings import push_ceiling, poke_ceiling
+    >>> from pushgrasp.learn.ceilings import push_ceiling, poke_ceiling
     >>> push_ceiling(train_truth, train_target, test_truth, test_target, norm)["push_mse_ceiling"]
 
 Both read simulator truth that no image model sees, fit on the training rows of a run and

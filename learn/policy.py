@@ -1,7 +1,8 @@
-"""Choosing a grasp with a trained model: shared by `evaluate-in-sim` and staged `collect`.
+"""The model policies of the registry (``pushgrasp.episodes.policies``): a trained network
+choosing a grasp or a push from what the overhead camera sees.
 
-    >>> chooser = GraspChooser(net, device="cpu")
-    >>> xy, angle_index, probability = chooser(cell, rgb, mask, rng)
+    >>> chooser = make("grasp", "model", net=net)       # GraspChooser
+    >>> action = chooser(obs, rng)                       # GraspAction, with its probability
 
 The chooser samples ``candidates`` points on the object's image region (as collection
 samples its one random point), crops the 64x64 patch around each, scores the 18 angles of
@@ -18,6 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 from pushgrasp.dataset import schema as S
+from pushgrasp.episodes.policies import GraspAction, PushAction
+from pushgrasp.episodes.scene import PUSH_HEIGHT, PUSH_REACH, Observation, push_window_center, samples_on_mask
 
 CANDIDATES = 64  # grasp points scored per choice (x 18 angles each)
 
@@ -40,18 +43,43 @@ def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False) -> 
 
 
 class GraspChooser:
-    """Callable (cell, rgb, mask, rng) -> (table xy m, angle index, predicted success)."""
+    """Policy (observation, rng) -> the GraspAction with the highest predicted success."""
 
     def __init__(self, net, device="cpu", candidates: int = CANDIDATES, symmetries: bool = False):
         if "grasp" not in net.tasks:
             raise ValueError(f"the checkpoint has no grasp head (it has {', '.join(net.tasks)})")
         self.net, self.device, self.candidates, self.symmetries = net, device, candidates, symmetries
 
-    def __call__(self, cell, rgb: np.ndarray, mask: np.ndarray, rng: np.random.Generator):
-        from pushgrasp.collect.episodes import samples_on_mask
-
-        cands = np.array([xy for xy, _ in samples_on_mask(cell, mask, rng, self.candidates)])
-        patches = np.stack([cell.camera.crop(rgb, xy, S.PATCH_SIZE, S.IMAGE_SIZE) for xy in cands])
+    def __call__(self, obs: Observation, rng: np.random.Generator) -> GraspAction:
+        cands = np.array([xy for xy, _ in samples_on_mask(obs, rng, self.candidates)])
+        patches = np.stack([obs.camera.crop(obs.rgb, xy, S.PATCH_SIZE, S.IMAGE_SIZE) for xy in cands])
         scores = grasp_logits(self.net, patches, self.device, self.symmetries)
         k, a = np.unravel_index(int(np.argmax(scores)), scores.shape)
-        return cands[k], int(a), float(1 / (1 + np.exp(-scores[k, a])))
+        return GraspAction(cands[k], int(a), float(1 / (1 + np.exp(-scores[k, a]))))
+
+
+PUSH_Z_MAX = 0.05  # m, highest push the model's action is clipped to
+
+
+class PushModel:
+    """Policy (observation with its goal, rng) -> the push the push head predicts, in the
+    window collection would have framed the two images in, clipped to the reach."""
+
+    def __init__(self, net, norm: dict, device="cpu"):
+        if "push" not in net.tasks:
+            raise ValueError(f"the checkpoint has no push head (it has {', '.join(net.tasks)})")
+        self.net, self.device = net, device
+        self.mean, self.std = np.array(norm["push"]["mean"]), np.array(norm["push"]["std"])
+
+    def __call__(self, obs: Observation, rng: np.random.Generator) -> PushAction:
+        import torch
+        from pushgrasp.learn.model import to_tensor
+
+        centre = push_window_center(obs.camera, obs.height, obs.goal_height)  # as in collection
+        with torch.no_grad():
+            pred = self.net.push(to_tensor(obs.camera.crop(obs.rgb, centre, S.PUSH_WINDOW)[None], self.device),
+                                 to_tensor(obs.camera.crop(obs.goal_rgb, centre, S.PUSH_WINDOW)[None], self.device))
+        a = pred.cpu().numpy()[0] * self.std + self.mean + np.array([*centre, *centre, 0])
+        a[:4] = np.clip(a[:4], -PUSH_REACH, PUSH_REACH)
+        a[4] = float(np.clip(a[4], PUSH_HEIGHT[0], PUSH_Z_MAX))
+        return PushAction(a[:2], a[2:4], float(a[4]))

@@ -20,7 +20,6 @@ claims; OUT/fig5.png, fig6.png, fig7.png draw them in the layout of the paper's 
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import hashlib
@@ -32,6 +31,7 @@ import sys
 from pathlib import Path
 
 from pushgrasp import headless
+from pushgrasp.config import build, parser
 
 log = logging.getLogger(__name__)
 
@@ -173,17 +173,26 @@ def code_version() -> str:
 
 @dataclasses.dataclass(frozen=True)
 class Sweep:
-    figures: tuple[str, ...]
+    figures: tuple[str, ...] = dataclasses.field(metadata={"positional": True})
+    """fig5, fig6, fig7 or all."""
     data: tuple[str, ...]
+    """Shard folders (grasp, push and poke, train and test)."""
     out: str
+    """Sweep folder; run again with the same --out to continue."""
     preset: str = "quick"
+    """smoke (seconds, for tests), quick (the small net, CPU) or paper (the paper's net, a GPU)."""
     regime: str = "collected"
+    """Grasp classes as collected, or 'paper': successes subsampled to 7.5% (headline: balanced error)."""
     folds: int | None = None
-    """None: the preset's."""
+    """Folds per point; None: the preset's."""
     threads: int = 0
+    """CPU threads for torch; 0 = torch's default."""
     device: str = "auto"
+    """'cpu', 'cuda' or 'auto'."""
 
     def __post_init__(self):
+        if "all" in self.figures:
+            object.__setattr__(self, "figures", FIGURES)
         if self.preset not in PRESETS:
             raise ValueError(f"--preset must be one of {', '.join(PRESETS)}, got {self.preset!r}")
         if self.regime not in REGIMES:
@@ -482,17 +491,7 @@ def format_summary(summary: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     headless()  # before mujoco loads
-    p = argparse.ArgumentParser(prog="reproduce", description=__doc__.split("\n\n")[0])
-    p.add_argument("figure", help="fig5, fig6, fig7 or all")
-    p.add_argument("--data", nargs="+", required=True, help="shard folders (grasp, push and poke, train and test)")
-    p.add_argument("--out", required=True, help="sweep folder; run again with the same --out to continue")
-    p.add_argument("--preset", default="quick", help="smoke, quick (the small net, CPU) or paper (a GPU)")
-    p.add_argument("--regime", default="collected",
-                   help="grasp classes as collected, or 'paper': successes subsampled to 7.5%% (headline: "
-                        "balanced error)")
-    p.add_argument("--folds", type=int, default=None, help="default: the preset's")
-    p.add_argument("--threads", type=int, default=0)
-    p.add_argument("--device", default="auto")
+    p = parser(Sweep, prog="reproduce", description=__doc__.split("\n\n")[0])
     p.add_argument("--plan", action="store_true", help="list the runs and what is done; train nothing")
     p.add_argument("--summarise", action="store_true",
                    help="write runs.csv, summary.json and the figures from the runs finished so far; train nothing")
@@ -501,8 +500,7 @@ def main(argv: list[str] | None = None) -> int:
     from pushgrasp.dataset.reader import DatasetError
 
     try:
-        sweep = Sweep(figures=FIGURES if a.figure == "all" else (a.figure,), data=tuple(a.data), out=a.out,
-                      preset=a.preset, regime=a.regime, folds=a.folds, threads=a.threads, device=a.device)
+        sweep = build(Sweep, a)
         if a.plan:
             rows = plan(sweep)
             print_plan(sweep, rows)

@@ -15,7 +15,6 @@ checkpoint.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import json
@@ -28,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from pushgrasp import headless
+from pushgrasp.config import build, parser
 
 log = logging.getLogger(__name__)
 
@@ -52,17 +52,21 @@ class TrainConfig:
     n_grasp: int = 0
     """Grasp training examples to draw (0 drops the task and its head)."""
     n_push: int = 0
+    """Push training examples to draw (pushes that missed are not counted unless --push-misses)."""
     n_poke: int = 0
+    """Poke training examples to draw (pokes with contact)."""
     arch: str = "small"
     """'paper' (the paper's layer sizes, for a GPU) or 'small' (CPU)."""
     iters: int = 2000
+    """Training iterations; each draws a batch of every task."""
     batch: int = 128
     """Examples per task per iteration."""
     lr: float | None = None
-    """None: the preset's recipe (RECIPES)."""
+    """Learning rate; None: the preset's recipe (RECIPES: 0.002 for both)."""
     optimizer: str = "rmsprop"
     """'rmsprop' (the paper's, with ``momentum`` and ``decay``) or 'adam' (betas 0.9, 0.999)."""
     momentum: float = 0.9
+    """RMSProp's momentum."""
     decay: float = 0.9
     """RMSProp's squared-gradient averaging constant."""
     lr_step: int = 5000
@@ -70,7 +74,9 @@ class TrainConfig:
     warmup: int = 0
     """Iterations over which the learning rate rises linearly to lr (0: none, as in the paper)."""
     eval_every: int = 200
+    """Iterations between evaluations on the validation and test splits (a row of metrics.csv)."""
     device: str = "auto"
+    """'cpu', 'cuda' or 'auto' (a GPU when there is one)."""
     seed: int = 0
     """Initialisation and batch order."""
     fold: int = 0
@@ -391,18 +397,98 @@ def improved(selected: dict, scores: dict, metrics: dict, it: int) -> list[str]:
     return better
 
 
-def run(cfg: TrainConfig) -> dict:
-    """Train as ``cfg`` says; returns the final test metrics (also in RUN/metrics.json)."""
+def _device(cfg: TrainConfig):
     import torch
-    from pushgrasp.learn import augment, checkpoint
-    from pushgrasp.learn.model import MultiTaskNet
 
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     if cfg.device == "cuda" and not torch.cuda.is_available():
         raise ValueError("--device cuda asked for, but torch sees no CUDA device; use --device cpu or auto")
-    device = torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
-                          ("cpu" if cfg.device == "auto" else cfg.device))
+    return torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
+                        ("cpu" if cfg.device == "auto" else cfg.device))
+
+
+def _optimiser(cfg: TrainConfig, net):
+    """The optimiser and its schedule: linear warm-up (if any), then x0.1 every lr_step steps."""
+    import torch
+
+    if cfg.optimizer == "adam":
+        opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    else:
+        opt = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.decay, momentum=cfg.momentum)
+
+    def lr_factor(i: int) -> float:  # i optimizer steps taken so far
+        ramp = min(1.0, (i + 1) / cfg.warmup) if cfg.warmup else 1.0
+        return ramp * 0.1 ** (i // cfg.lr_step)
+
+    return opt, torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
+
+
+def _step(cfg: TrainConfig, net, opt, sched, dev: dict, stats: dict, rng, device, it: int) -> dict:
+    """One iteration: a batch of every task, the joint loss, one optimiser step; the log row."""
+    import torch
+    from pushgrasp.learn import augment
+
+    b = {t: _batch(dev[t], rng.integers(0, len(next(iter(dev[t].values()))), cfg.batch), t,
+                   augment.sample(cfg.batch, rng) if cfg.augment else None) for t in dev}
+    for t, (mean, std) in stats.items():
+        b[t]["target"] = (b[t]["target"] - mean) / std
+    losses = joint_losses(net, b, device)
+    loss = sum(losses.values())
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    sched.step()
+    if not torch.isfinite(loss):
+        raise RuntimeError(f"loss became {loss.item()} at iteration {it}; lower --lr")
+    return {"iteration": it, "lr": sched.get_last_lr()[0], "loss": loss.item(),
+            **{f"loss_{k}": v.item() for k, v in losses.items()}}
+
+
+LOGGED = [  # the test (and val_) figures of each row of metrics.csv
+    "grasp_error", "grasp_balanced_error", "grasp_auc", "grasp_loss", "push_mse", "push_mse_m",
+    "poke_mse", "poke_mse_slope", "poke_mse_intercept"]
+
+
+class _Log:
+    """metrics.csv (and TensorBoard where installed), a row per evaluation."""
+
+    def __init__(self, out: Path, with_val: bool):
+        columns = ["iteration", "lr", "loss", "loss_grasp", "loss_push", "loss_poke", *LOGGED,
+                   *(f"val_{k}" for k in LOGGED if with_val), "seconds"]
+        self.file = open(out / "metrics.csv", "w", newline="")
+        self.csv = csv.DictWriter(self.file, fieldnames=columns)
+        self.csv.writeheader()
+        self.board = None
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.board = SummaryWriter(str(out / "tensorboard"))
+        except ImportError:
+            pass
+
+    def write(self, row: dict) -> None:
+        self.csv.writerow(row)
+        self.file.flush()
+        if self.board:
+            for k, v in row.items():
+                if k != "iteration":
+                    self.board.add_scalar(k, v, row["iteration"])
+
+    def close(self) -> None:
+        self.file.close()
+        if self.board:
+            self.board.close()
+
+
+def run(cfg: TrainConfig) -> dict:
+    """Train as ``cfg`` says; returns the final test metrics (also in RUN/metrics.json)."""
+    import torch
+    from pushgrasp.learn import checkpoint
+    from pushgrasp.learn.model import MultiTaskNet
+    from tqdm import tqdm
+
+    device = _device(cfg)
     train, val, test = load_training_data(cfg)
     truth_train = {t: split_truth(a) for t, a in train.items()}
     truth_test = {t: split_truth(a) for t, a in test.items()}
@@ -416,55 +502,16 @@ def run(cfg: TrainConfig) -> dict:
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     net = MultiTaskNet(cfg.arch, tuple(train), head_norm=cfg.head_norm).to(device)
-    if cfg.optimizer == "adam":
-        opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
-    else:
-        opt = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.decay, momentum=cfg.momentum)
-
-    def lr_factor(i: int) -> float:  # i optimizer steps taken so far
-        ramp = min(1.0, (i + 1) / cfg.warmup) if cfg.warmup else 1.0
-        return ramp * 0.1 ** (i // cfg.lr_step)
-
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
+    opt, sched = _optimiser(cfg, net)
     dev = {task: {k: torch.as_tensor(v) for k, v in arrays.items()} for task, arrays in train.items()}
     stats = {task: (torch.tensor(n["mean"]), torch.tensor(n["std"])) for task, n in norm.items()}
-    writer = None
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-
-        writer = SummaryWriter(str(out / "tensorboard"))
-    except ImportError:
-        pass
-    from tqdm import tqdm
-
-    figures = ["grasp_error", "grasp_balanced_error", "grasp_auc", "grasp_loss", "push_mse", "push_mse_m",
-               "poke_mse", "poke_mse_slope", "poke_mse_intercept"]
-    columns = ["iteration", "lr", "loss", "loss_grasp", "loss_push", "loss_poke", *figures,
-               *(f"val_{k}" for k in figures if val), "seconds"]
     selected: dict = {}  # task -> the iteration its validation figure chose, with its test figures
-    csv_file = open(out / "metrics.csv", "w", newline="")
-    log_csv = csv.DictWriter(csv_file, fieldnames=columns)
-    log_csv.writeheader()
+    metrics, val_metrics, log = {}, {}, _Log(out, bool(val))
     start = time.perf_counter()
     bar = tqdm(range(1, cfg.iters + 1), desc="train-mtl", unit="it", mininterval=0.1 if sys.stderr.isatty() else 30)
-    metrics: dict = {}
-    val_metrics: dict = {}
     try:
         for it in bar:
-            b = {t: _batch(dev[t], rng.integers(0, len(next(iter(dev[t].values()))), cfg.batch), t,
-                           augment.sample(cfg.batch, rng) if cfg.augment else None) for t in dev}
-            for t, (mean, std) in stats.items():
-                b[t]["target"] = (b[t]["target"] - mean) / std
-            losses = joint_losses(net, b, device)
-            loss = sum(losses.values())
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            sched.step()
-            if not torch.isfinite(loss):
-                raise RuntimeError(f"loss became {loss.item()} at iteration {it}; lower --lr")
-            row = {"iteration": it, "lr": sched.get_last_lr()[0], "loss": loss.item(),
-                   **{f"loss_{k}": v.item() for k, v in losses.items()}}
+            row = _step(cfg, net, opt, sched, dev, stats, rng, device, it)
             if it % cfg.eval_every == 0 or it == cfg.iters:
                 metrics = evaluate(net, test, norm, device)
                 row |= metrics
@@ -476,24 +523,16 @@ def run(cfg: TrainConfig) -> dict:
                         checkpoint.save(out / f"model-{task}.safetensors", net, norm,
                                         extra={"counts": cfg.counts, "iteration": it, "selected_by": task})
                 row["seconds"] = time.perf_counter() - start
-                log_csv.writerow(row)
-                csv_file.flush()
-                if writer:
-                    for k, v in row.items():
-                        if k != "iteration":
-                            writer.add_scalar(k, v, it)
+                log.write(row)
             bar.set_postfix({k: f"{v:.3f}" for k, v in row.items() if k.startswith("loss")}, refresh=False)
     finally:
-        csv_file.close()
-        if writer:
-            writer.close()
+        log.close()
     seconds = time.perf_counter() - start
     checkpoint.save(out / checkpoint.CHECKPOINT, net, norm,
                     extra={"counts": cfg.counts, "iters": cfg.iters, "seconds": seconds})
     final = metrics | val_metrics | ceiling | {"iterations": cfg.iters, "seconds": seconds, "selected": selected,
-                       "train_counts": {t: len(next(iter(a.values()))) for t, a in train.items()},
-                       "test_counts": {t: len(next(iter(a.values()))) for t, a in test.items()},
-                       "val_counts": {t: len(next(iter(a.values()))) for t, a in val.items()}}
+                       **{f"{name}_counts": {t: len(next(iter(a.values()))) for t, a in split.items()}
+                          for name, split in (("train", train), ("test", test), ("val", val))}}
     tmp = out / ".metrics.json.tmp"
     tmp.write_text(json.dumps(final, indent=1))
     os.replace(tmp, out / "metrics.json")
@@ -502,50 +541,13 @@ def run(cfg: TrainConfig) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     headless()  # before mujoco loads
-    p = argparse.ArgumentParser(prog="train-mtl", description=__doc__.split("\n\n")[0])
-    p.add_argument("--data", nargs="+", required=True, help="shard folders")
-    p.add_argument("--out", required=True, help="run folder")
-    p.add_argument("--n-grasp", type=int, default=0)
-    p.add_argument("--n-push", type=int, default=0)
-    p.add_argument("--n-poke", type=int, default=0)
-    p.add_argument("--arch", default="small", help="paper or small")
-    p.add_argument("--iters", type=int, default=2000)
-    p.add_argument("--batch", type=int, default=128)
-    p.add_argument("--lr", type=float, default=None, help="default: the preset's recipe (0.002 for both)")
-    p.add_argument("--optimizer", default="rmsprop", help="rmsprop (the paper's) or adam")
-    p.add_argument("--eval-every", type=int, default=200)
-    p.add_argument("--device", default="auto")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--fold", type=int, default=0)
-    p.add_argument("--threads", type=int, default=0)
-    p.add_argument("--lr-step", type=int, default=5000, help="iterations between x0.1 lr drops")
-    p.add_argument("--warmup", type=int, default=0, help="iterations of linear lr warm-up (0: none)")
-    p.add_argument("--augment", action="store_true",
-                   help="train on the view's 8 exact symmetries (quarter turns, mirrors); not in the paper")
-    p.add_argument("--head-norm", action=argparse.BooleanOptionalAction, default=None,
-                   help="BatchNorm1d after each hidden fc layer of the heads (not in the paper; the default of "
-                        "both presets); --no-head-norm gives the paper's heads, whose ReLUs can die in the first steps")
-    p.add_argument("--val-share", type=float, default=0.0,
-                   help="share of the training objects held out as a validation set that chooses each "
-                        "task's reported iteration (0: none, the last iteration is reported)")
-    p.add_argument("--val-max", type=int, default=1000, help="at most this many validation examples per task")
-    p.add_argument("--grasp-success-share", type=float, default=0.0,
-                   help="subsample successful grasps to this share of train, validation and test "
-                        "(the paper's regime: 0.075); 0: as collected")
-    p.add_argument("--push-misses", action="store_true",
-                   help="keep pushes that did not move the object in the push loss and test figures "
-                        "(default: left out; their two images are the same)")
+    p = parser(TrainConfig, prog="train-mtl", description=__doc__.split("\n\n")[0])
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     from pushgrasp.dataset.reader import DatasetError
 
     try:
-        cfg = TrainConfig(data=tuple(a.data), out=a.out, n_grasp=a.n_grasp, n_push=a.n_push, n_poke=a.n_poke,
-                          arch=a.arch, iters=a.iters, batch=a.batch, lr=a.lr, eval_every=a.eval_every,
-                          device=a.device, seed=a.seed, fold=a.fold, threads=a.threads, lr_step=a.lr_step,
-                          augment=a.augment, warmup=a.warmup, push_misses=a.push_misses,
-                          optimizer=a.optimizer, head_norm=a.head_norm, val_share=a.val_share,
-                          val_max=a.val_max, grasp_success_share=a.grasp_success_share)
+        cfg = build(TrainConfig, a)
         m = run(cfg)
     except (ValueError, FileNotFoundError, DatasetError) as err:
         print(f"train-mtl: error: {err}", file=sys.stderr)

@@ -18,7 +18,22 @@ import os
 __version__ = "0.1.0"
 
 
+def register_environments() -> None:
+    """Register pushgrasp/Grasp-v0, Push-v0 and Poke-v0 with Gymnasium, by name only: the
+    environments (and mujoco) load when one is made (``pushgrasp.episodes.environments``)."""
+    try:
+        import gymnasium
+    except ImportError:  # the environments need it; nothing else does
+        return
+    for name in ("Grasp", "Push", "Poke"):
+        if f"pushgrasp/{name}-v0" not in gymnasium.registry:
+            gymnasium.register(f"pushgrasp/{name}-v0", entry_point=f"pushgrasp.episodes.environments:{name}Env")
+
+
 def headless() -> None:
     """Render offscreen with EGL unless the user chose a backend: for a command's ``main``,
     before anything imports mujoco (mujoco reads MUJOCO_GL once, when it is imported)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+register_environments()

@@ -149,13 +149,14 @@ def test_version_1_grasp_shards_still_read(tmp_path):
 def test_pushes_aimed_at_a_flat_object_move_it(tmp_path):
     """An 8 mm plate: the fingers pass below its top (z under PUSH_TOP of its seen height), and
     nearly every sampled push moves it; before, most pushes passed over flat objects."""
-    from pushgrasp.collect.episodes import push_episode
     from pushgrasp.envs.workcell import Workcell
+    from pushgrasp.episodes.policies import make
+    from pushgrasp.episodes.tasks import push_episode
 
     from tests.helpers import box_object
 
     cell = Workcell(box_object(tmp_path, size=(0.06, 0.04, 0.008), material="wood"))
-    rows = [push_episode(cell, np.random.default_rng([seed, 3])) for seed in range(10)]
+    rows = [push_episode(cell, np.random.default_rng([seed, 3]), make("push", "random")) for seed in range(10)]
     assert all(r[S.ACTION][4] < 0.008 for r in rows)
     assert sum(int(r[S.CONTACT]) for r in rows) >= 8
 

@@ -69,8 +69,8 @@ def test_first_sample_is_near_zero_on_hollow_and_tall_objects(family):
     """Cups and bottles read tens of newtons in the first sample when the fingers caught a rim
     on the way down or the press began inside a convex part."""
     from pushgrasp.assets.index import load_objects
-    from pushgrasp.collect.episodes import Discard, poke_episode
     from pushgrasp.dataset import schema as S
+    from pushgrasp.episodes.tasks import Discard, poke_episode
 
     objects = [o for o in load_objects().objects if o.source == f"procedural:{family}"][:4]
     first = []

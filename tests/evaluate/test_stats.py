@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from pushgrasp.evaluate.cli import difference_by_object, mcnemar, wilson
+from pushgrasp.evaluate.stats import difference_by_object, mcnemar, wilson
 
 
 def test_wilson_known_values():

@@ -1,0 +1,144 @@
+"""One episode of each task: scene -> observation -> policy -> primitive -> outcome -> row.
+
+    >>> row = grasp_episode(cell, np.random.default_rng(seed), make("grasp", "random"))
+
+Each ``*_episode`` resets the workcell from the generator, senses the scene through the
+overhead camera only, lets the policy choose from what it sees, runs the primitive of
+``pushgrasp.envs.primitives`` (``execute_*``, shared with evaluation and the environments)
+and returns the row of dataset fields. An episode that cannot count raises ``Discard``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pushgrasp.dataset import schema as S
+from pushgrasp.envs.primitives import grasp, poke, poke_pose, push
+from pushgrasp.envs.workcell import Workcell
+from pushgrasp.episodes.policies import GraspAction, PushAction
+from pushgrasp.episodes.scene import (
+    Discard,
+    Observation,
+    check_on_table,
+    guarded,
+    look,
+    observe,
+    push_window_center,
+)
+
+POKE_STILL = 1.0  # s, the longest wait for the object to come to rest before a poke
+
+
+def _common(cell: Workcell, pose: np.ndarray) -> dict:
+    return {S.OBJECT_ID: cell.obj.object_id, S.OBJECT_POSE: pose.astype(np.float32),
+            S.MATERIAL: cell.obj.material["name"], S.OBJECT_EXTENT: np.float32(cell.obj.extent)}
+
+
+def grasp_angle(angle_index: int) -> float:
+    """rad, the closing direction of angle index ``angle_index``."""
+    return float(np.deg2rad(S.ANGLE_STEP_DEG * angle_index))
+
+
+def execute_grasp(cell: Workcell, action: GraspAction):
+    """Run the grasp; a diverged simulation or an unreachable grasp raises Discard."""
+    return guarded(grasp, cell, float(action.xy[0]), float(action.xy[1]), grasp_angle(action.angle_index))
+
+
+def execute_push(cell: Workcell, action: PushAction):
+    """Run the push; a diverged simulation or an unreachable push raises Discard."""
+    return guarded(push, cell, float(action.start[0]), float(action.start[1]), float(action.final[0]),
+                   float(action.final[1]), float(action.z))
+
+
+def grasp_episode(cell: Workcell, rng: np.random.Generator, policy, save_images: bool = False) -> dict:
+    """Drop the object, let ``policy`` choose a grasp from the overhead frame, grasp."""
+    obs = observe(cell, rng)
+    pose = cell.object_pose()
+    action = policy(obs, rng)
+    uv = action.pixel if action.pixel is not None else obs.camera.table_to_pixel(np.asarray(action.xy)[None])[0]
+    outcome = execute_grasp(cell, action)
+    check_on_table(cell)
+    row = _common(cell, pose) | {
+        S.PATCH: obs.camera.crop(obs.rgb, action.xy, S.PATCH_SIZE, S.IMAGE_SIZE),
+        S.ANGLE_INDEX: np.int64(action.angle_index),
+        S.SUCCESS: np.uint8(outcome.success),
+        S.GRASP_XY: np.asarray(action.xy).astype(np.float32),
+        S.GRASP_PIXEL: np.asarray(uv).astype(np.float32),
+        S.GRASP_REASON: np.uint8(S.GRASP_REASONS.index(outcome.reason)),
+    }
+    if save_images:
+        row[S.FULL_IMAGE] = obs.rgb
+    return row
+
+
+def push_episode(cell: Workcell, rng: np.random.Generator, policy, save_images: bool = False) -> dict:
+    """Object at rest, image, the policy's push, image again once the object settled.
+
+    Whether the push moved the object is stored (``contact``); a push that missed keeps its
+    row, and ``train-mtl`` leaves it out of the push loss unless asked to keep it.
+    """
+    obs = observe(cell, rng)
+    before = cell.object_pose()
+    action = policy(obs, rng)
+    outcome = execute_push(cell, action)
+    check_on_table(cell)
+    end = look(cell)
+    centre = push_window_center(obs.camera, obs.height, end.height)
+    row = _common(cell, before) | {
+        S.IMAGE_BEGIN: obs.camera.crop(obs.rgb, centre, S.PUSH_WINDOW, S.IMAGE_SIZE),
+        S.IMAGE_END: obs.camera.crop(end.rgb, centre, S.PUSH_WINDOW, S.IMAGE_SIZE),
+        S.ACTION: action.vector(),
+        S.WINDOW_CENTER: centre.astype(np.float32),
+        S.CONTACT: np.uint8(outcome.contact),
+        S.POSE_AFTER: outcome.pose_after.astype(np.float32),
+    }
+    if save_images:
+        row[S.FULL_IMAGE], row[S.FULL_IMAGE_END] = obs.rgb, end.rgb
+    return row
+
+
+def poke_episode(cell: Workcell, rng: np.random.Generator, policy=None, save_images: bool = False) -> dict:
+    """Object at rest, image, a press with the fingertip probe at a point on the object.
+
+    ``policy`` (default: the registry's random poke) offers points one at a time; the first
+    that can be poked (``poke_pose``: flat under the probe, the rest of the gripper clear) is
+    pressed. None that can discards the episode.
+    """
+    if policy is None:
+        from pushgrasp.episodes.policies import make
+
+        policy = make("poke", "random")
+    obs = observe(cell, rng, still=POKE_STILL)  # a rolling object would slip from under the probe
+    pose = cell.object_pose()
+    for xy in policy(obs, rng):
+        spot = poke_pose(cell, float(xy[0]), float(xy[1]), obs.height)
+        if spot is not None:
+            break
+    else:
+        raise Discard("no spot to poke")
+    outcome = guarded(poke, cell, float(xy[0]), float(xy[1]), spot)
+    check_on_table(cell)
+    row = _common(cell, pose) | {
+        S.IMAGE: obs.camera.crop(obs.rgb, xy, S.POKE_WINDOW, S.IMAGE_SIZE),
+        S.RESPONSE: np.array(outcome.response, dtype=np.float32),
+        S.FORCE: outcome.force,
+        S.DEPTH: outcome.depth,
+        S.CONTACT: np.uint8(outcome.contact),
+        S.POKE_XY: xy.astype(np.float32),
+        S.SURFACE_Z: np.float32(outcome.surface_z),
+    }
+    if save_images:
+        row[S.FULL_IMAGE] = obs.rgb
+    return row
+
+
+EPISODES = {"grasp": grasp_episode, "push": push_episode, "poke": poke_episode}
+
+
+def episode_seed(base_seed: int, task: str, index: int) -> int:
+    """The 63-bit seed of episode ``index`` of ``task``: a function of the three alone."""
+    state = np.random.SeedSequence([base_seed, S.TASK_IDS[task], index]).generate_state(2, np.uint32)
+    return int((int(state[0]) << 31) ^ int(state[1])) & ((1 << 63) - 1)
+
+
+__all__ = ["EPISODES", "Discard", "Observation", "episode_seed", "execute_grasp", "execute_push",
+           "grasp_episode", "poke_episode", "push_episode"]
