@@ -216,12 +216,50 @@ def _prepare_out(cfg: CollectConfig, fields: dict) -> Path:
     return out
 
 
+def _summary(cfg: CollectConfig, fields: dict, results: list[dict], done: list[dict], wall: float,
+             workers: int) -> dict:
+    """The run's summary over every shard, resumed ones included; speed over the shards run now."""
+    ran = [r for r in results if r["shard"] not in {d["shard"] for d in done}]
+    discarded: collections.Counter = collections.Counter()
+    for r in results:
+        discarded.update(r["discarded"])
+    rows = sum(r["rows"] for r in results)
+    ran_episodes = sum(r["episodes"] for r in ran)
+    grasp = cfg.task == "grasp"
+    summary = {
+        "task": cfg.task, "split": cfg.split, "episodes": cfg.n, "written": rows,
+        "successes": sum(r["successes"] for r in results) if grasp else None,
+        "success_rate": (sum(r["successes"] for r in results) / rows) if grasp and rows else None,
+        "discarded": dict(discarded), "shards": len(results), "shards_resumed": len(done),
+        "wall_seconds": wall, "episodes_per_second": ran_episodes / wall if wall > 0 and ran_episodes else None,
+        "physics_seconds": sum(r["step_seconds"] for r in ran),
+        "worker_seconds": sum(r["seconds"] for r in ran), "workers": workers,
+        "config": fields,
+    }
+    if summary["physics_seconds"]:
+        summary["worker_time_over_physics"] = summary["worker_seconds"] / summary["physics_seconds"]
+    return summary
+
+
+def _run_jobs(cfg: CollectConfig, jobs: list, workers: int, record) -> None:
+    """Run the shards of ``jobs`` in ``workers`` processes (in this one if 1), recording each."""
+    if workers == 1:
+        _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model)
+        for job in jobs:
+            record(_run_shard(job))
+    elif jobs:
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg.objects, cfg.split, cfg.task, cfg.model)) as pool:
+            for r in pool.imap_unordered(_run_shard, jobs):
+                record(r)
+
+
 def run(cfg: CollectConfig) -> dict:
     """Collect (or finish collecting) the episodes of ``cfg``; returns the summary."""
     from pushgrasp.assets.index import load_objects
+    from tqdm import tqdm
 
-    objects = load_objects(cfg.objects).split(cfg.split)  # fails early on a bad folder
-    if not objects:
+    if not load_objects(cfg.objects).split(cfg.split):  # fails early on a bad folder
         raise ValueError(f"the object set has no {cfg.split!r} objects")
     if cfg.model is not None:  # a wrong checkpoint fails here, not in every worker
         from pushgrasp.episodes.policies import make
@@ -230,16 +268,13 @@ def run(cfg: CollectConfig) -> dict:
         make("grasp", "model", net=load(cfg.model)[0])
     fields = cfg.data_fields()  # once: with --model it hashes the checkpoint
     out = _prepare_out(cfg, fields)
-    n_shards = -(-cfg.n // cfg.shard_size)
     done, todo = [], []
-    for i in range(n_shards):
+    for i in range(-(-cfg.n // cfg.shard_size)):
         stats = _read_stats(out / shard_name(cfg.task, cfg.split, i))
         (done.append(stats) if stats else todo.append(i))
     start = time.perf_counter()
     workers = min(cfg.workers or os.cpu_count() or 1, max(1, len(todo)))
     results = list(done)
-    from tqdm import tqdm
-
     bar = tqdm(total=cfg.n, initial=sum(s["episodes"] for s in done), unit="ep", desc=f"collect {cfg.task}",
                mininterval=0.1 if sys.stderr.isatty() else 30, smoothing=0.1)
 
@@ -251,36 +286,9 @@ def run(cfg: CollectConfig) -> dict:
             bar.set_postfix(success=f"{sum(x['successes'] for x in results) / rows:.1%}", refresh=False)
         log.debug("shard %s: %d rows in %.1f s", r["shard"], r["rows"], r["seconds"])
 
-    jobs = [(cfg, i, str(out), fields) for i in todo]
-    if workers == 1:
-        _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model)
-        for job in jobs:
-            record(_run_shard(job))
-    elif jobs:
-        ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg.objects, cfg.split, cfg.task, cfg.model)) as pool:
-            for r in pool.imap_unordered(_run_shard, jobs):
-                record(r)
+    _run_jobs(cfg, [(cfg, i, str(out), fields) for i in todo], workers, record)
     bar.close()
-    wall = time.perf_counter() - start
-    ran = [r for r in results if r["shard"] not in {d["shard"] for d in done}]
-    discarded: collections.Counter = collections.Counter()
-    for r in results:
-        discarded.update(r["discarded"])
-    rows = sum(r["rows"] for r in results)
-    ran_episodes = sum(r["episodes"] for r in ran)
-    summary = {
-        "task": cfg.task, "split": cfg.split, "episodes": cfg.n, "written": rows,
-        "successes": sum(r["successes"] for r in results) if cfg.task == "grasp" else None,
-        "success_rate": (sum(r["successes"] for r in results) / rows) if cfg.task == "grasp" and rows else None,
-        "discarded": dict(discarded), "shards": len(results), "shards_resumed": len(done),
-        "wall_seconds": wall, "episodes_per_second": ran_episodes / wall if wall > 0 and ran_episodes else None,
-        "physics_seconds": sum(r["step_seconds"] for r in ran),
-        "worker_seconds": sum(r["seconds"] for r in ran), "workers": workers,
-        "config": fields,
-    }
-    if summary["physics_seconds"]:
-        summary["worker_time_over_physics"] = summary["worker_seconds"] / summary["physics_seconds"]
+    summary = _summary(cfg, fields, results, done, time.perf_counter() - start, workers)
     tmp = out / f".{summary_name(cfg.task, cfg.split)}.tmp"
     tmp.write_text(json.dumps(summary, indent=1))
     os.replace(tmp, out / summary_name(cfg.task, cfg.split))
