@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
-from pushgrasp.assets import materials, procedural
 
 from pushgrasp import headless
+from pushgrasp.assets import materials, procedural
 from pushgrasp.config import build, parser
 
 log = logging.getLogger(__name__)

@@ -15,6 +15,7 @@ import argparse
 import itertools
 
 import numpy as np
+
 from pushgrasp.dataset import schema as S
 from pushgrasp.dataset.reader import load_task
 from pushgrasp.learn.train import roc_auc

@@ -25,6 +25,7 @@ LEFT = 0.65  # test AUC that counts as having left the plateau
 def dead_share(run_dir: Path, patches: np.ndarray) -> float:
     """Share of the grasp head's hidden ReLU units that are zero on every one of ``patches``."""
     import torch
+
     from pushgrasp.learn.checkpoint import load
     from pushgrasp.learn.model import to_tensor
 

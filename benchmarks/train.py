@@ -17,9 +17,10 @@ import statistics
 import time
 
 import torch
+from torch.utils.flop_counter import FlopCounterMode
+
 from pushgrasp.learn.model import MultiTaskNet
 from pushgrasp.learn.train import joint_losses
-from torch.utils.flop_counter import FlopCounterMode
 
 
 def _sync(device: torch.device) -> None:

@@ -21,10 +21,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pushgrasp.dataset.writer import run_record_name, shard_glob, shard_name, summary_name
 
 from pushgrasp import headless
 from pushgrasp.config import build, parser
+from pushgrasp.dataset.writer import run_record_name, shard_glob, shard_name, summary_name
 
 log = logging.getLogger(__name__)
 
@@ -115,6 +115,7 @@ def _policy(task: str, model: str | None):
     if model is None:
         return make(task, "random")
     import torch
+
     from pushgrasp.learn.checkpoint import load
 
     torch.set_num_threads(1)  # one process per core already
@@ -176,6 +177,7 @@ def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
 def _read_stats(path: Path) -> dict | None:
     """Stats of a finished shard, or None if the file is not one."""
     import h5py
+
     from pushgrasp.dataset import schema as S
 
     try:
@@ -256,8 +258,9 @@ def _run_jobs(cfg: CollectConfig, jobs: list, workers: int, record) -> None:
 
 def run(cfg: CollectConfig) -> dict:
     """Collect (or finish collecting) the episodes of ``cfg``; returns the summary."""
-    from pushgrasp.assets.index import load_objects
     from tqdm import tqdm
+
+    from pushgrasp.assets.index import load_objects
 
     if not load_objects(cfg.objects).split(cfg.split):  # fails early on a bad folder
         raise ValueError(f"the object set has no {cfg.split!r} objects")

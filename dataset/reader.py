@@ -13,6 +13,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+
 from pushgrasp.dataset import schema as S
 from pushgrasp.dataset.writer import shard_glob
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+
 from pushgrasp.dataset import schema as S
 
 

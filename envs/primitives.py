@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+
 from pushgrasp.envs.workcell import HOME_Q, TCP_TO_TIP, Workcell
 
 APPROACH_Z = 0.17  # m, tcp height before descending; fingertips then clear a 0.12 m object

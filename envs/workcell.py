@@ -24,6 +24,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+
 from pushgrasp.assets.index import ObjectEntry
 from pushgrasp.assets.materials import probe_stiffness
 from pushgrasp.envs.camera import Camera

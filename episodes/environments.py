@@ -36,8 +36,10 @@ import gymnasium
 import numpy as np
 from dm_env import specs
 from gymnasium import spaces
-from pushgrasp.episodes.policies import PushAction
-from pushgrasp.episodes.scene import PUSH_HEIGHT, PUSH_REACH, Discard, Observation, guarded, look, sample_push
+
+from pushgrasp.dataset import schema as S
+from pushgrasp.episodes.policies import GraspAction, PushAction, make
+from pushgrasp.episodes.scene import PUSH_HEIGHT, PUSH_REACH, Discard, Observation, guarded, look
 
 RESET_TRIES = 10  # scenes drawn before reset gives up (an object that rolls off the table, ...)
 PUSH_Z_MAX = 0.05  # m, highest push an action may ask for
@@ -111,6 +113,18 @@ class PushgraspEnv(gymnasium.Env):
     def _act(self, action: np.ndarray) -> tuple[float, dict]:
         raise NotImplementedError
 
+    def policy_action(self, name: str, seed: int = 0, **kwargs) -> np.ndarray:
+        """The action the registered policy ``name`` (``pushgrasp.episodes.policies``: random,
+        heuristic, model with ``net=...``) takes on the current observation, in this
+        environment's action space: the baselines of collection and evaluation, for an agent
+        to be compared with."""
+        from pushgrasp.episodes.policies import make
+
+        return self._to_action(make(self.task, name, **kwargs)(self.obs, np.random.default_rng(seed)))
+
+    def _to_action(self, chosen) -> np.ndarray:
+        raise NotImplementedError
+
     def render(self):
         return None if self.cell is None else self.cell.render_rgb()
 
@@ -127,6 +141,9 @@ class GraspEnv(PushgraspEnv):
         super().__init__(**kw)
         self.action_space = spaces.Box(np.array([-PUSH_REACH, -PUSH_REACH, 0.0], np.float32),
                                        np.array([PUSH_REACH, PUSH_REACH, math.pi], np.float32))
+
+    def _to_action(self, chosen: GraspAction) -> np.ndarray:
+        return np.array([*chosen.xy, np.deg2rad(S.ANGLE_STEP_DEG * chosen.angle_index)], np.float32)
 
     def _act(self, action):
         from pushgrasp.envs.primitives import grasp
@@ -152,14 +169,19 @@ class PushEnv(PushgraspEnv):
     def _observation(self):
         return {"image": self.obs.rgb.copy(), "goal": self.goal.rgb.copy()}  # the user keeps what is returned
 
+    def _to_action(self, chosen: PushAction | None) -> np.ndarray:
+        if chosen is None:  # "no push": a push of length zero at the reach's corner, clear of the object
+            return np.array([PUSH_REACH, PUSH_REACH, PUSH_REACH, PUSH_REACH, PUSH_Z_MAX], np.float32)
+        return chosen.vector()
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         gymnasium.Env.reset(self, seed=seed)
+        random_push = make("push", "random")
         for _ in range(RESET_TRIES):  # a scene and a goal: the scene after a push that moved the object
             self.scene_seed, start = self._scene()
             for _ in range(GOAL_TRIES):
                 try:
-                    s, f, z = sample_push(start, self.np_random)
-                    moved = guarded(_push, self.cell, PushAction(s, f, z)).contact
+                    moved = guarded(_push, self.cell, random_push(start, self.np_random)).contact
                 except Discard:
                     moved = False
                 if moved:
@@ -211,6 +233,9 @@ class PokeEnv(PushgraspEnv):
             except Discard:
                 continue
         raise RuntimeError(f"no scene could be set up in {RESET_TRIES} draws")
+
+    def _to_action(self, chosen) -> np.ndarray:  # the first point a poke policy offers
+        return np.asarray(next(iter(chosen)), np.float32)
 
     def _act(self, action):
         from pushgrasp.envs.primitives import poke, poke_pose

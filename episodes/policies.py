@@ -25,6 +25,7 @@ import math
 from collections.abc import Callable, Iterator
 
 import numpy as np
+
 from pushgrasp.dataset import schema as S
 from pushgrasp.envs.primitives import POKE_FLAT
 from pushgrasp.episodes.scene import (

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+
 from pushgrasp.envs.camera import Camera
 from pushgrasp.envs.workcell import IKError, PhysicsError, Workcell
 

@@ -11,6 +11,7 @@ and returns the row of dataset fields. An episode that cannot count raises ``Dis
 from __future__ import annotations
 
 import numpy as np
+
 from pushgrasp.dataset import schema as S
 from pushgrasp.envs.primitives import grasp, poke, poke_pose, push
 from pushgrasp.envs.workcell import Workcell

@@ -18,15 +18,14 @@ import os
 import sys
 from pathlib import Path
 
-from pushgrasp.evaluate.report import format_table
-
 from pushgrasp import headless
 from pushgrasp.config import build, parser
+from pushgrasp.evaluate.report import format_table
 
 log = logging.getLogger(__name__)
 
 TASK_CHOICES = ("grasp", "push", "poke", "all")
-BASELINES = ("random", "heuristic")
+BASELINES = ("random", "heuristic")  # the default; any registered grasp policy but the model may be one
 SPLITS = ("train", "test", "all")
 
 
@@ -47,7 +46,8 @@ class EvalConfig:
     out: str | None = None
     """Output folder (default: CHECKPOINT_RUN/eval)."""
     baselines: tuple[str, ...] = dataclasses.field(default=BASELINES, metadata={"comma": True})
-    """Grasp baselines beside the model, comma-separated (random, heuristic); none: --baselines ''."""
+    """Grasp baselines beside the model, comma-separated: any registered grasp policy
+    (pushgrasp.episodes.policies); none: --baselines ''."""
     rollout_images: int = 4
     """Episodes per task drawn as before/after images."""
     candidates: int | None = None
@@ -65,9 +65,12 @@ class EvalConfig:
             raise ValueError(f"--candidates must be >= 1, got {self.candidates}")
         if self.split not in SPLITS:
             raise ValueError(f"--split must be one of {', '.join(SPLITS)}, got {self.split!r}")
-        bad = [b for b in self.baselines if b not in BASELINES]
+        from pushgrasp.episodes.policies import names  # here, not at import: it loads mujoco
+
+        known = [n for n in names("grasp") if n != "model"]
+        bad = [b for b in self.baselines if b not in known]
         if bad:
-            raise ValueError(f"unknown baseline(s) {bad}; choose from {', '.join(BASELINES)}")
+            raise ValueError(f"unknown baseline(s) {bad}; choose from {', '.join(known)}")
 
 
 def _policies(cfg: EvalConfig, net, norm: dict, device, task: str) -> dict:
@@ -125,8 +128,9 @@ def _write(out: Path, results: dict, rows: list[dict]) -> None:
 
 def run(cfg: EvalConfig) -> dict:
     """Evaluate ``cfg.checkpoint`` on every task asked; writes the outputs, returns the results."""
-    from pushgrasp.learn import checkpoint
     from tqdm import tqdm
+
+    from pushgrasp.learn import checkpoint
 
     net, norm = checkpoint.load(cfg.checkpoint)
     tasks = _heads(cfg, net)

@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+
 from pushgrasp.dataset import schema as S
 
 

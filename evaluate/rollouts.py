@@ -16,6 +16,7 @@ import logging
 import math
 
 import numpy as np
+
 from pushgrasp.dataset import schema as S
 from pushgrasp.episodes.policies import PushAction, make, stream
 from pushgrasp.episodes.scene import Discard, Observation, guarded, look, observe, sample_push
@@ -176,6 +177,7 @@ def eval_push(eps: EvalEpisodes, episodes: int, policies: dict, images: int, bar
 def eval_poke(eps: EvalEpisodes, episodes: int, net, norm: dict, device, bar) -> tuple[dict, list]:
     """Pokes drawn as collection draws them; the poke head's predicted response against the measured."""
     import torch
+
     from pushgrasp.learn.model import to_tensor
 
     mean, std = np.array(norm["poke"]["mean"]), np.array(norm["poke"]["std"])

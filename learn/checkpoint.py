@@ -12,8 +12,9 @@ import json
 import os
 from pathlib import Path
 
-from pushgrasp.learn.model import MultiTaskNet
 from safetensors.torch import load_file, save_file
+
+from pushgrasp.learn.model import MultiTaskNet
 
 CHECKPOINT = "model.safetensors"
 

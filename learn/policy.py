@@ -18,6 +18,7 @@ has less of the noise that an argmax over 1,152 scores otherwise picks out.
 from __future__ import annotations
 
 import numpy as np
+
 from pushgrasp.dataset import schema as S
 from pushgrasp.episodes.policies import GraspAction, PushAction
 from pushgrasp.episodes.scene import PUSH_HEIGHT, PUSH_REACH, Observation, push_window_center, samples_on_mask
@@ -28,6 +29,7 @@ CANDIDATES = 64  # grasp points scored per choice (x 18 angles each)
 def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False) -> np.ndarray:
     """(K, 18) grasp logits of uint8 patches (K, 64, 64, 3); with ``symmetries``, the mean over the 8."""
     import torch
+
     from pushgrasp.learn import augment
     from pushgrasp.learn.model import to_tensor
 
@@ -73,6 +75,7 @@ class PushModel:
 
     def __call__(self, obs: Observation, rng: np.random.Generator) -> PushAction:
         import torch
+
         from pushgrasp.learn.model import to_tensor
 
         centre = push_window_center(obs.camera, obs.height, obs.goal_height)  # as in collection

@@ -263,9 +263,10 @@ def _done(run_dir: Path) -> dict | None:
 def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
     """Train every run of the sweep that has not finished (at most ``stop_after`` of them),
     then write runs.csv, summary.json and the figures from every finished run."""
+    from tqdm import tqdm
+
     from pushgrasp.dataset.reader import cached
     from pushgrasp.learn.train import run
-    from tqdm import tqdm
 
     rows = plan(sweep)
     todo = {}

@@ -290,6 +290,7 @@ def joint_losses(net, b: dict, device) -> dict:
     (B, 64, 64, 3), grasp angle and success, normalised push and poke targets), from one pass
     of the shared tower over every task's images."""
     import torch
+
     from pushgrasp.learn.model import euclidean_loss, grasp_loss, to_tensor
 
     parts = [b[t][k] for t, keys in HEAD_INPUTS.items() if t in b for k in keys]
@@ -309,6 +310,7 @@ def joint_losses(net, b: dict, device) -> dict:
 def normalisation(train: dict, symmetric: bool = False) -> dict:
     """Mean and std of the push and poke targets (over all eight symmetries when ``symmetric``)."""
     import torch
+
     from pushgrasp.learn import augment as A
 
     norm = {}
@@ -339,6 +341,7 @@ def evaluate(net, test: dict, norm: dict, device) -> dict:
     error rates), grasp_auc and grasp_loss (cross-entropy), push_mse (normalised) and push_mse_m (m²),
     poke_mse (normalised), poke_mse_slope ((N/mm)²) and poke_mse_intercept (N²), for the active tasks."""
     import torch
+
     from pushgrasp.learn.model import to_tensor
 
     out = {}
@@ -427,6 +430,7 @@ def _optimiser(cfg: TrainConfig, net):
 def _step(cfg: TrainConfig, net, opt, sched, dev: dict, stats: dict, rng, device, it: int) -> dict:
     """One iteration: a batch of every task, the joint loss, one optimiser step; the log row."""
     import torch
+
     from pushgrasp.learn import augment
 
     b = {t: _batch(dev[t], rng.integers(0, len(next(iter(dev[t].values()))), cfg.batch), t,
@@ -484,9 +488,10 @@ class _Log:
 def run(cfg: TrainConfig) -> dict:
     """Train as ``cfg`` says; returns the final test metrics (also in RUN/metrics.json)."""
     import torch
+    from tqdm import tqdm
+
     from pushgrasp.learn import checkpoint
     from pushgrasp.learn.model import MultiTaskNet
-    from tqdm import tqdm
 
     device = _device(cfg)
     train, val, test = load_training_data(cfg)

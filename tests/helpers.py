@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import trimesh
+
 from pushgrasp.assets.build import mass_properties
 from pushgrasp.assets.index import ObjectEntry
 from pushgrasp.assets.materials import draw_material

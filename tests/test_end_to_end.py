@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+
 from pushgrasp.collect.cli import main as collect
 from pushgrasp.evaluate.cli import EvalConfig
 from pushgrasp.evaluate.cli import main as evaluate
@@ -111,6 +112,7 @@ def test_model_chosen_grasps(run_dir, data, tmp_path, capsys):
     """A second stage: collect lets a checkpoint choose each grasp; the same seeds give the
     same data, and the config records which weights chose them."""
     import h5py
+
     from pushgrasp.dataset.reader import load_task
 
     args = ["--task", "grasp", "--n", "4", "--workers", "1", "--model", str(run_dir)]
@@ -152,6 +154,7 @@ def test_push_misses_are_left_out_of_the_push_loss_unless_kept(data, tmp_path, k
     import shutil
 
     import h5py
+
     from pushgrasp.dataset import schema as S
 
     folder = tmp_path / "data"

@@ -79,6 +79,8 @@ def test_comma_separated_tuple():
                         ).baselines == ("heuristic", "random")
     assert config.build(EvalConfig, p.parse_args(["--checkpoint", "c", "--baselines", ""])).baselines == ()
     assert config.build(EvalConfig, p.parse_args(["--checkpoint", "c"])).baselines == ("random", "heuristic")
+    with pytest.raises(ValueError, match="unknown baseline.*'best'.*choose from random, heuristic"):
+        EvalConfig(checkpoint="c", baselines=("best",))
 
 
 def test_the_readmes_random_agent_runs(capsys):

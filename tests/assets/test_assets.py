@@ -3,6 +3,7 @@ import json
 import numpy as np
 import pytest
 import trimesh
+
 from pushgrasp.assets import build
 from pushgrasp.assets.index import load_objects
 from pushgrasp.envs.workcell import Workcell
@@ -89,3 +90,28 @@ def test_object_set_given_by_a_relative_path(tmp_path, monkeypatch):
     assert objects.objects[0].visual.is_absolute()
     cell = Workcell(objects.objects[0])  # MuJoCo finds the meshes
     assert cell.object_body >= 0
+
+
+def test_an_import_all_for_testing_records_no_machine_paths(tmp_path):
+    """--test-fraction 1.0 makes every imported object a test object; objects.json names sources
+    relative to their folder and records neither the output, the cache nor the workers."""
+    src = tmp_path / "scans" / "shelf"
+    src.mkdir(parents=True)
+    trimesh.creation.icosphere(1, radius=0.03).export(src / "ball.obj")
+    trimesh.creation.box(extents=(0.04, 0.05, 0.06)).export(src / "box.stl")
+    cfg, summary = _build(tmp_path, source=str(tmp_path / "scans"), test_fraction=1.0)
+    assert summary["imported"] == 2 and summary["test"] == 2
+    index = json.loads((tmp_path / "out/objects.json").read_text())
+    assert sorted(o["source"] for o in index["objects"]) == ["shelf/ball.obj", "shelf/box.stl"]
+    assert str(tmp_path) not in json.dumps(index)
+    assert load_objects(cfg.out).split("all") == load_objects(cfg.out).split("test")
+
+
+def test_a_build_that_imports_nothing_keeps_the_index(tmp_path):
+    _build(tmp_path, source="procedural", n=1, seed=2)
+    before = (tmp_path / "out/objects.json").read_bytes()
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "notes.txt").write_text("not a mesh")
+    _, summary = _build(tmp_path, source=str(tmp_path / "empty"))
+    assert summary["imported"] == 0
+    assert (tmp_path / "out/objects.json").read_bytes() == before

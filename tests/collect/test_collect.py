@@ -8,6 +8,7 @@ import time
 import h5py
 import numpy as np
 import pytest
+
 from pushgrasp.collect.cli import CollectConfig, main, run
 from pushgrasp.dataset import schema as S
 from pushgrasp.dataset.reader import DatasetError, load_task
@@ -152,7 +153,6 @@ def test_pushes_aimed_at_a_flat_object_move_it(tmp_path):
     from pushgrasp.envs.workcell import Workcell
     from pushgrasp.episodes.policies import make
     from pushgrasp.episodes.tasks import push_episode
-
     from tests.helpers import box_object
 
     cell = Workcell(box_object(tmp_path, size=(0.06, 0.04, 0.008), material="wood"))

@@ -5,9 +5,9 @@ import dataclasses
 
 import numpy as np
 import pytest
+
 from pushgrasp.envs.primitives import PokePose, poke, poke_pose
 from pushgrasp.envs.workcell import Workcell
-
 from tests.helpers import box_object
 
 MATERIALS = ("foam", "rubber", "wood", "metal")  # softest first

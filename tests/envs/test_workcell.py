@@ -1,6 +1,7 @@
 import mujoco
 import numpy as np
 import pytest
+
 from pushgrasp.envs.primitives import GRASP_TIP_Z, grasp, push
 from pushgrasp.envs.workcell import TCP_TO_TIP, IKError, Workcell
 

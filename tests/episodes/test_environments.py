@@ -64,3 +64,20 @@ def test_dm_env_face():
     env.reward_spec().validate(last.reward)
     assert env.step(np.zeros(3, np.float32)).step_type == dm_env.StepType.FIRST  # a new episode
     env.action_spec().validate(np.zeros(3, np.float32))
+
+
+@pytest.mark.parametrize("task", ["grasp", "push", "poke"])
+def test_registered_policies_act_in_the_environments(box, task):
+    """The baselines of collection and evaluation, as actions of the environment's space."""
+    from pushgrasp.episodes.environments import ENVIRONMENTS
+
+    env = ENVIRONMENTS[task]()
+    env.objects = (box,)
+    env.reset(seed=1)
+    action = env.policy_action("heuristic" if task == "grasp" else "random", seed=2)
+    assert env.action_space.contains(action)
+    reward = env.step(action)[1]
+    if task == "grasp":
+        assert reward == 1.0  # the centroid grasp across a box's short side holds it
+    if task == "poke":
+        assert reward == 1.0  # a random poke point on a box's flat top can be pressed

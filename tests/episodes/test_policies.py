@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+
 from pushgrasp.episodes import policies as P
 
 

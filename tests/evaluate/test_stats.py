@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+
 from pushgrasp.evaluate.stats import difference_by_object, mcnemar, wilson
 
 

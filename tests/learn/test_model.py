@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 import torch
+
 from pushgrasp.learn import checkpoint
 from pushgrasp.learn.model import MultiTaskNet, euclidean_loss, grasp_loss
 

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 import torch
+
 from pushgrasp.learn import augment
 from pushgrasp.learn.model import MultiTaskNet, to_tensor
 from pushgrasp.learn.policy import GraspChooser, grasp_logits

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+
 from pushgrasp.collect.cli import main as collect
 from pushgrasp.learn import reproduce as R
 
@@ -198,8 +199,9 @@ def test_each_preset_carries_its_recipe(data, tmp_path):
 
 def test_cpu_training_repeats_bit_for_bit(data, tmp_path):
     """Two runs with the same seed and thread count give the same weights and the same log."""
-    from pushgrasp.learn.train import TrainConfig, run
     from safetensors.torch import load_file
+
+    from pushgrasp.learn.train import TrainConfig, run
 
     for name in ("a", "b"):
         run(TrainConfig(data=(str(data),), out=str(tmp_path / name), n_grasp=24, n_push=20, n_poke=12, iters=12,
