@@ -133,6 +133,9 @@ def decompose(mesh: trimesh.Trimesh, params: CoacdParams, cache: Path) -> tuple[
     return parts, False
 
 
+RESCALE_REPORTED = 10.0  # a file scaled by more than this factor (either way) is named in the summary
+
+
 def load_source_mesh(path: Path) -> tuple[trimesh.Trimesh, float]:
     """Read, check, repair and rescale a user's mesh file.
 
@@ -146,8 +149,10 @@ def load_source_mesh(path: Path) -> tuple[trimesh.Trimesh, float]:
         mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as err:  # trimesh raises many types for unreadable files
         raise MeshRejected(f"not a readable mesh ({type(err).__name__}: {err})") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0 or len(mesh.vertices) < 4:
-        raise MeshRejected("empty: no faces")
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise MeshRejected("empty: no faces in the file")
+    if len(mesh.faces) < 4 or len(mesh.vertices) < 4:
+        raise MeshRejected(f"{len(mesh.faces)} face(s) on {len(mesh.vertices)} vertices: too few to enclose a solid")
     if not np.all(np.isfinite(mesh.vertices)):
         bad = int((~np.isfinite(mesh.vertices)).any(axis=1).sum())
         raise MeshRejected(f"{bad} vertices are NaN or infinite")
@@ -226,6 +231,7 @@ def _build_one(job: dict) -> dict:
         **mass_properties(mesh, parts, material["density"]),
         "content_hash": mesh_hash(mesh, cfg.coacd),
         "cached": cached,
+        "path": job["path"],
     }
 
 
@@ -296,7 +302,9 @@ def run(cfg: BuildConfig) -> dict:
             (skipped if "skipped" in result else results).append(result)
     for s in skipped:
         log.warning("skipped %s: %s", s["skipped"], s["reason"])
-    objects = [{k: v for k, v in r.items() if k != "cached"} for r in results]
+    objects = [{k: v for k, v in r.items() if k not in ("cached", "path")} for r in results]
+    rescaled = [{"file": r["path"], "scale": r["scale"]} for r in results
+                if r["path"] and not 1 / RESCALE_REPORTED <= r["scale"] <= RESCALE_REPORTED]
     if objects:  # a build that made nothing leaves an existing index as it was
         _write_index(cfg, out, objects)
     return {
@@ -306,6 +314,7 @@ def run(cfg: BuildConfig) -> dict:
         "cached": sum(r["cached"] for r in results),
         "train": sum(r["split"] == "train" for r in results),
         "test": sum(r["split"] == "test" for r in results),
+        "rescaled": rescaled,
         "seconds": time.perf_counter() - start,
     }
 
@@ -326,6 +335,8 @@ def main(argv: list[str] | None = None) -> int:
           f"from cache {summary['cached']}; {summary['seconds']:.1f} s")
     for s in summary["skipped"]:
         print(f"  skipped {s['skipped']}: {s['reason']}")
+    for r in summary["rescaled"]:
+        print(f"  rescaled {r['file']} by {r['scale']:.3g} to fit 3-12 cm (units unknown: check it is the object you meant)")
     return 0 if summary["imported"] > 0 else 1
 
 

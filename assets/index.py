@@ -68,10 +68,23 @@ def load_objects(root: str | Path | None = None) -> ObjectSet:
             f"'build-assets --source procedural --out {root}' or 'build-assets --source MESH_FOLDER --out {root}'"
         )
     raw = path.read_bytes()
-    index = json.loads(raw)
+    try:
+        index = json.loads(raw)
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path} is not a readable object index ({err}); rebuild it with build-assets") from None
     if index.get("index_version") != INDEX_VERSION:
         raise ValueError(f"{path} has index_version {index.get('index_version')!r}, expected {INDEX_VERSION}; rebuild it")
-    objects = tuple(
+    try:
+        objects = _entries(root, index)
+    except (KeyError, TypeError) as err:
+        raise ValueError(f"{path}: an object entry lacks or mistypes {err}; rebuild it with build-assets") from None
+    if not objects:
+        raise ValueError(f"{path} lists no objects")
+    return ObjectSet(root=root, objects=objects, index_hash=hashlib.sha256(raw).hexdigest()[:24])
+
+
+def _entries(root: Path, index: dict) -> tuple[ObjectEntry, ...]:
+    return tuple(
         ObjectEntry(
             object_id=o["object_id"], split=o["split"], visual=root / o["visual"],
             parts=tuple(root / p for p in o["parts"]), mass=o["mass"], com=tuple(o["com"]),
@@ -80,6 +93,3 @@ def load_objects(root: str | Path | None = None) -> ObjectSet:
         )
         for o in index["objects"]
     )
-    if not objects:
-        raise ValueError(f"{path} lists no objects")
-    return ObjectSet(root=root, objects=objects, index_hash=hashlib.sha256(raw).hexdigest()[:24])

@@ -16,6 +16,7 @@ import json
 import logging
 import multiprocessing
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -73,12 +74,12 @@ class CollectConfig:
             raise ValueError(f"--model chooses grasps; it does not apply to --task {self.task}")
 
     def data_fields(self) -> dict:
-        """The fields that decide the data; where they go, workers and overwrite do not. The
+        """The fields that decide the data; how many, where they go, workers and overwrite do not. The
         object set is recorded by the hash of its index, wherever its folder lies."""
         from pushgrasp.assets.index import load_objects
 
         d = dataclasses.asdict(self)
-        for k in ("out", "workers", "overwrite"):
+        for k in ("n", "out", "workers", "overwrite"):  # n: a larger --n extends the same episodes
             d.pop(k)
         d["objects"] = load_objects(self.objects).index_hash
         from pushgrasp.dataset.schema import FORMAT_VERSION
@@ -99,10 +100,12 @@ _WORKER: dict = {}
 
 def _init_worker(objects_root: str | None, split: str, task: str, model: str | None = None) -> None:
     from pushgrasp.assets.index import load_objects
-    from pushgrasp.envs.workcell import Workcell
+    from pushgrasp.envs.workcell import Workcell, WorkcellCache
 
+    if multiprocessing.parent_process() is not None:  # a pool worker: Ctrl-C is the driver's to handle
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORKER["objects"] = load_objects(objects_root).split(split)
-    _WORKER["cells"] = {}
+    _WORKER["cells"] = WorkcellCache()
     _WORKER["identity"] = Workcell(None).identity()  # the scene without an object: the same for every shard
     _WORKER["policy"] = _policy(task, model)
 
@@ -123,12 +126,7 @@ def _policy(task: str, model: str | None):
 
 
 def _cell(obj):
-    from pushgrasp.envs.workcell import Workcell
-
-    cells = _WORKER["cells"]
-    if obj.object_id not in cells:
-        cells[obj.object_id] = Workcell(obj)
-    return cells[obj.object_id]
+    return _WORKER["cells"].get(obj)
 
 
 def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
@@ -174,22 +172,97 @@ def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
 
 
 # ---------------------------------------------------------------- driver side
-def _read_stats(path: Path) -> dict | None:
-    """Stats of a finished shard, or None if the file is not one."""
+def _expected_episodes(cfg: CollectConfig, index: int) -> int:
+    first = index * cfg.shard_size
+    return max(0, min(first + cfg.shard_size, cfg.n) - first)
+
+
+def _read_stats(path: Path, fields: dict, episodes: int) -> dict | None:
+    """Stats of a finished shard of this config with ``episodes`` episodes, or None if the file
+    is not one (partial, unreadable, of fewer episodes, or its arrays not as long as it says)."""
     import h5py
 
     from pushgrasp.dataset import schema as S
 
     try:
         with h5py.File(path, "r") as f:
-            if not f.attrs.get(S.ATTR_COMPLETE, False):
+            if not f.attrs.get(S.ATTR_COMPLETE, False) or json.loads(f.attrs[S.ATTR_CONFIG]) != fields:
                 return None
-            return {"shard": path.name, **json.loads(f.attrs[S.ATTR_STATS])}
-    except OSError:
+            stats = json.loads(f.attrs[S.ATTR_STATS])
+            if stats["episodes"] != episodes or any(len(f[k]) != stats["rows"] for k in f):
+                return None
+            return {"shard": path.name, **stats}
+    except (OSError, KeyError, ValueError):
         return None
 
 
-def _prepare_out(cfg: CollectConfig, fields: dict) -> Path:
+def _shard_config(path: Path) -> dict | None:
+    import h5py
+
+    from pushgrasp.dataset import schema as S
+
+    try:
+        with h5py.File(path, "r") as f:
+            return json.loads(f.attrs[S.ATTR_CONFIG]) if f.attrs.get(S.ATTR_COMPLETE, False) else None
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _lock(out: Path):
+    """Hold ``out``'s lock (released when the file closes or the process dies, however it dies):
+    one collect writes into a folder at a time."""
+    import fcntl
+
+    f = open(out / ".collect.lock", "a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.seek(0)
+        holder = f.read().strip() or "another process"
+        f.close()
+        raise ValueError(f"{out} is being written by another collect ({holder}); wait for it to finish "
+                         f"or use another --out") from None
+    f.seek(0)
+    f.truncate()
+    f.write(f"pid {os.getpid()}")
+    f.flush()
+    return f
+
+
+def _refuse(cfg: CollectConfig, out: Path, where: str, old: dict, fields: dict) -> None:
+    diff = {k: (old.get(k), v) for k, v in fields.items() if old.get(k) != v}
+    raise ValueError(f"{where} holds {cfg.task}/{cfg.split} data made with another config (old, new: {diff}); "
+                     f"use another --out, the same settings, or --overwrite")
+
+
+def _check_existing(cfg: CollectConfig, out: Path, fields: dict) -> None:
+    """Refuse (or with --overwrite delete) what the folder holds of this task and split that was
+    made otherwise: by the run record, and by each shard's own record."""
+    config_path = out / run_record_name(cfg.task, cfg.split)
+    shards = sorted(out.glob(shard_glob(cfg.task, cfg.split)))
+    if config_path.exists() and json.loads(config_path.read_text()) != fields:
+        if not cfg.overwrite:
+            _refuse(cfg, out, str(out), json.loads(config_path.read_text()), fields)
+        for p in shards:
+            p.unlink()
+        shards = []
+    for p in shards:
+        old = _shard_config(p)
+        if old is not None and old != fields:
+            if not cfg.overwrite:
+                _refuse(cfg, out, str(p), old, fields)
+            p.unlink()
+    beyond = [p for p in out.glob(shard_glob(cfg.task, cfg.split))
+              if int(p.stem.rsplit("-", 1)[1]) * cfg.shard_size >= cfg.n]
+    if beyond:
+        last = max(int(p.stem.rsplit("-", 1)[1]) for p in beyond)
+        raise ValueError(f"{out} holds {cfg.task}/{cfg.split} shards beyond --n {cfg.n} (up to shard {last}, "
+                         f"episodes from {last * cfg.shard_size}); ask for at least --n "
+                         f"{(last + 1) * cfg.shard_size}, use another --out, or delete them")
+
+
+def _prepare_out(cfg: CollectConfig, fields: dict):
+    """Make and lock ``--out`` and check what it holds; returns (folder, lock)."""
     out = Path(cfg.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -198,24 +271,19 @@ def _prepare_out(cfg: CollectConfig, fields: dict) -> Path:
         probe.unlink()
     except OSError as err:
         raise ValueError(f"cannot write to --out {cfg.out!r}: {err.strerror}") from None
-    config_path = out / run_record_name(cfg.task, cfg.split)
-    pattern = shard_glob(cfg.task, cfg.split)
-    if config_path.exists():
-        old = json.loads(config_path.read_text())
-        if old != fields:
-            if not cfg.overwrite:
-                diff = {k: (old.get(k), v) for k, v in fields.items() if old.get(k) != v}
-                raise ValueError(
-                    f"{out} holds {cfg.task}/{cfg.split} data made with another config "
-                    f"(old, new: {diff}); use another --out, the same settings, or --overwrite")
-            for p in out.glob(pattern):
-                p.unlink()
-    for p in out.glob(f".{pattern}.tmp"):
-        p.unlink()  # left by a killed run
-    tmp = config_path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(fields, indent=1))
-    os.replace(tmp, config_path)
-    return out
+    lock = _lock(out)
+    try:
+        _check_existing(cfg, out, fields)
+        for p in out.glob(f".{shard_glob(cfg.task, cfg.split)}*.tmp"):
+            p.unlink()  # left by a killed run (no other run writes here: the lock is ours)
+        config_path = out / run_record_name(cfg.task, cfg.split)
+        tmp = config_path.with_name(f".{config_path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(fields, indent=1))
+        os.replace(tmp, config_path)
+    except BaseException:
+        lock.close()
+        raise
+    return out, lock
 
 
 def _summary(cfg: CollectConfig, fields: dict, results: list[dict], done: list[dict], wall: float,
@@ -257,9 +325,8 @@ def _run_jobs(cfg: CollectConfig, jobs: list, workers: int, record) -> None:
 
 
 def run(cfg: CollectConfig) -> dict:
-    """Collect (or finish collecting) the episodes of ``cfg``; returns the summary."""
-    from tqdm import tqdm
-
+    """Collect (or finish collecting, or extend to a larger ``n``) the episodes of ``cfg``;
+    returns the summary."""
     from pushgrasp.assets.index import load_objects
 
     if not load_objects(cfg.objects).split(cfg.split):  # fails early on a bad folder
@@ -270,10 +337,19 @@ def run(cfg: CollectConfig) -> dict:
 
         make("grasp", "model", net=load(cfg.model)[0])
     fields = cfg.data_fields()  # once: with --model it hashes the checkpoint
-    out = _prepare_out(cfg, fields)
+    out, lock = _prepare_out(cfg, fields)
+    try:
+        return _collect(cfg, out, fields)
+    finally:
+        lock.close()
+
+
+def _collect(cfg: CollectConfig, out: Path, fields: dict) -> dict:
+    from tqdm import tqdm
+
     done, todo = [], []
     for i in range(-(-cfg.n // cfg.shard_size)):
-        stats = _read_stats(out / shard_name(cfg.task, cfg.split, i))
+        stats = _read_stats(out / shard_name(cfg.task, cfg.split, i), fields, _expected_episodes(cfg, i))
         (done.append(stats) if stats else todo.append(i))
     start = time.perf_counter()
     workers = min(cfg.workers or os.cpu_count() or 1, max(1, len(todo)))
@@ -309,6 +385,14 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as err:
         print(f"collect: error: {err}", file=sys.stderr)
         return 2
+    except OSError as err:  # a full disk, a folder that vanished
+        print(f"collect: error: {err.strerror or err}: {err.filename or args.out}; the finished shards are kept, "
+              f"run the same command again to resume", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("collect: interrupted; the finished shards are kept, run the same command again to resume",
+              file=sys.stderr)
+        return 130
     rate = f", success {s['success_rate']:.1%}" if s["success_rate"] is not None else ""
     eps = f"{s['episodes_per_second']:.1f} episodes/s" if s["episodes_per_second"] else "nothing left to run"
     print(f"collect {s['task']}/{s['split']}: {s['written']} of {s['episodes']} episodes written{rate}; "

@@ -41,7 +41,8 @@ def summary_name(task: str, split: str) -> str:
 
 
 def tmp_path(path: Path) -> Path:
-    return path.with_name(f".{path.name}.tmp")
+    """The hidden name a shard is written under, unique to the writing process."""
+    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
 
 
 class RowError(ValueError):

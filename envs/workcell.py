@@ -116,7 +116,13 @@ def build_model(obj: ObjectEntry | None) -> mujoco.MjModel:
                           friction=[mat["friction"], 0.01, 0.002], solref=mat["solref"],
                           solimp=list(mat["solimp"]) + [0.5, 2.0])
             spec.add_pair(name=f"probe_part{i}", geomname1="probe", geomname2=f"object_part{i}", condim=3)
-    model = spec.compile()
+    try:
+        model = spec.compile()
+    except ValueError as err:  # mujoco's compile errors
+        if obj is None:
+            raise
+        raise ValueError(f"object {obj.object_id} (from {obj.source}) does not compile in the workcell: "
+                         f"{str(err).strip().splitlines()[0]}") from None
     if obj is not None:
         _set_probe_pairs(model, probe_stiffness(obj.material))
     return model
@@ -450,3 +456,24 @@ class Workcell:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+CACHED_WORKCELLS = 16  # workcells a process keeps (about 8.5 MB each): memory does not grow with the set
+
+
+class WorkcellCache:
+    """The workcells of the objects met last, at most ``size``: ``cache.get(obj)`` builds one on a
+    miss and closes the least recently used beyond the bound. A rebuilt workcell behaves as the
+    one it replaces (``reset`` sets its whole state), so the bound changes no result."""
+
+    def __init__(self, size: int | None = None):
+        import collections
+
+        self.size, self.cells = size or CACHED_WORKCELLS, collections.OrderedDict()
+
+    def get(self, obj: ObjectEntry) -> Workcell:
+        cell = self.cells.pop(obj.object_id, None) or Workcell(obj)
+        self.cells[obj.object_id] = cell
+        while len(self.cells) > self.size:
+            self.cells.popitem(last=False)[1].close()
+        return cell

@@ -92,14 +92,28 @@ def _evaluate(cfg: EvalConfig, net, norm: dict, device, task: str, out: Path, ba
     if not objects:
         raise ValueError(f"the object set has no {cfg.split!r} objects")
     eps = rollouts.EvalEpisodes(objects, cfg.seed, task)
+    progress = rollouts.Progress(out / f".progress-{task}.jsonl", _key(cfg))
     if task == "poke":
-        return rollouts.eval_poke(eps, cfg.episodes, net, norm, device, bar)
+        return rollouts.eval_poke(eps, cfg.episodes, net, norm, device, bar, progress)
     loop = rollouts.eval_grasp if task == "grasp" else rollouts.eval_push
     policies = _policies(cfg, net, norm, device, task)
-    result, rows, drawn = loop(eps, cfg.episodes, policies, cfg.rollout_images, bar)
+    result, rows, drawn = loop(eps, cfg.episodes, policies, cfg.rollout_images, bar, progress)
     cols = len(policies) if task == "grasp" else len(rollouts.PUSH_POLICIES)
     report.save_grid(drawn, out / f"rollouts_{task}.png", cols=cols)
     return result, rows
+
+
+def _key(cfg: EvalConfig) -> str:
+    """What decides an evaluation's episodes: its configuration (but the output folder and how
+    many episodes: a longer evaluation extends a shorter one) and the checkpoint's bytes."""
+    import hashlib
+
+    from pushgrasp.learn.checkpoint import checkpoint_path
+
+    fields = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("out", "episodes", "rollout_images")}
+    h = hashlib.sha256(json.dumps(fields, sort_keys=True, default=str).encode())
+    h.update(checkpoint_path(cfg.checkpoint).read_bytes())
+    return h.hexdigest()[:16]
 
 
 def _heads(cfg: EvalConfig, net) -> list[str]:
@@ -124,6 +138,8 @@ def _write(out: Path, results: dict, rows: list[dict]) -> None:
         w.writerows(rows)
     report.plot_results(results, out / "results.png")
     report.plot_objects(rows, out / "objects_grasp.png")
+    for p in out.glob(".progress-*.jsonl"):  # the results stand: nothing left to resume
+        p.unlink()
 
 
 def run(cfg: EvalConfig) -> dict:

@@ -12,8 +12,11 @@ in its row.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 
@@ -32,26 +35,48 @@ GOAL_TRIES = 10  # pushes tried per episode to find one that moves the object (t
 PUSH_POLICIES = ("model", "no push", "random", "true action")
 
 
+class Progress:
+    """Rows of finished episodes, a JSON line per episode appended as each ends: a killed
+    evaluation resumes from them (``RUN/eval/.progress-TASK.jsonl``, removed once the results are
+    written). ``key`` identifies the evaluation's configuration; lines of another are ignored."""
+
+    def __init__(self, path: Path | None, key: str):
+        self.path, self.key, self.done = path, key, {}
+        if path is not None and path.is_file():
+            for line in path.read_text().splitlines():
+                try:
+                    entry = json.loads(line)
+                except json.JSONDecodeError:  # the line a kill cut short
+                    continue
+                if entry.get("key") == key:
+                    self.done[entry["episode"]] = entry["rows"]
+
+    def add(self, i: int, rows: list[dict]) -> None:
+        if self.path is not None:
+            with open(self.path, "a") as f:
+                f.write(json.dumps({"key": self.key, "episode": i, "rows": rows}) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+
+
 class EvalEpisodes:
     """Seeded episodes on a list of objects: episode i -> (workcell, scene generator)."""
 
     def __init__(self, objects: list, seed: int, task: str):
         if not objects:
             raise ValueError("no objects to evaluate on")
+        from pushgrasp.envs.workcell import WorkcellCache
+
         self.objects, self.seed, self.task_id = objects, seed, S.TASK_IDS[task]
-        self.cells: dict = {}
+        self.cells = WorkcellCache()
 
     def seed_of(self, i: int) -> int:
         return int(np.random.SeedSequence([EVAL_SALT, self.seed, self.task_id, i]).generate_state(1)[0])
 
     def get(self, i: int):
-        from pushgrasp.envs.workcell import Workcell
-
         rng = np.random.default_rng(self.seed_of(i))
         obj = self.objects[int(rng.integers(len(self.objects)))]
-        if obj.object_id not in self.cells:
-            self.cells[obj.object_id] = Workcell(obj)
-        return self.cells[obj.object_id], rng
+        return self.cells.get(obj), rng
 
 
 # ------------------------------------------------------------------ grasp
@@ -69,10 +94,18 @@ def _grasp_row(i: int, name: str, cell, obs: Observation, policy, prng) -> dict:
             "angle_index": action.angle_index, "model_probability": action.probability}
 
 
-def eval_grasp(eps: EvalEpisodes, episodes: int, policies: dict, images: int, bar) -> tuple[dict, list, list]:
-    """Every grasp policy on each episode; returns (results by policy, rows, rollout images)."""
+def eval_grasp(eps: EvalEpisodes, episodes: int, policies: dict, images: int, bar,
+               progress: Progress | None = None) -> tuple[dict, list, list]:
+    """Every grasp policy on each episode; returns (results by policy, rows, rollout images).
+    Episodes in ``progress`` are not run again (but those drawn as images)."""
+    progress = progress or Progress(None, "")
     rows, drawn = [], []
     for i in range(episodes):
+        if i in progress.done and i >= images:
+            rows += progress.done[i]
+            bar.update(1)
+            continue
+        first = len(rows)
         for name, policy in policies.items():
             cell, rng = eps.get(i)
             try:
@@ -86,6 +119,7 @@ def eval_grasp(eps: EvalEpisodes, episodes: int, policies: dict, images: int, ba
                 xy = np.array([row["x"], row["y"]])
                 drawn.append((f"grasp ep{i} {name}: {row['reason']}",
                               report.draw_grasp(cell, obs.rgb, xy, row["angle_index"])))
+        progress.add(i, rows[first:])
         bar.update(1)
     return summarise_grasp(rows, list(policies)), rows, drawn
 
@@ -142,14 +176,23 @@ def _push_row(cell, obs: Observation, goal_pose: np.ndarray, policy, prng) -> tu
             "action": None if action is None else [round(float(v), 4) for v in action.vector()]}, action
 
 
-def eval_push(eps: EvalEpisodes, episodes: int, policies: dict, images: int, bar) -> tuple[dict, list, list]:
+def eval_push(eps: EvalEpisodes, episodes: int, policies: dict, images: int, bar,
+              progress: Progress | None = None) -> tuple[dict, list, list]:
     """Every push policy from each episode's start toward its goal; ``policies`` maps names to
-    policies, with "true action" built per episode from the goal's push."""
+    policies, with "true action" built per episode from the goal's push. Episodes in
+    ``progress`` are not run again (but those that may be drawn as images)."""
+    progress = progress or Progress(None, "")
     rows, drawn = [], []
     for i in range(episodes):
+        if i in progress.done and i >= images:
+            rows += progress.done[i]
+            bar.update(1)
+            continue
+        first = len(rows)
         found = push_goal(eps, i)
         if found is None:
             log.info("push episode %d has no contact goal in %d tries; skipped", i, GOAL_TRIES)
+            progress.add(i, [])
             bar.update(1)
             continue
         obs, goal_pose, true = found
@@ -162,6 +205,7 @@ def eval_push(eps: EvalEpisodes, episodes: int, policies: dict, images: int, bar
             if len(drawn) < images * len(PUSH_POLICIES):
                 drawn.append((f"push ep{i} {name}: {row['position_error_cm']:.1f} cm",
                               report.draw_push(cell, obs.goal_rgb, action)))
+        progress.add(i, rows[first:])
         bar.update(1)
     result = {}
     for name in PUSH_POLICIES:
@@ -174,19 +218,27 @@ def eval_push(eps: EvalEpisodes, episodes: int, policies: dict, images: int, bar
 
 
 # ------------------------------------------------------------------ poke
-def eval_poke(eps: EvalEpisodes, episodes: int, net, norm: dict, device, bar) -> tuple[dict, list]:
+def eval_poke(eps: EvalEpisodes, episodes: int, net, norm: dict, device, bar,
+              progress: Progress | None = None) -> tuple[dict, list]:
     """Pokes drawn as collection draws them; the poke head's predicted response against the measured."""
     import torch
 
     from pushgrasp.learn.model import to_tensor
 
+    progress = progress or Progress(None, "")
     mean, std = np.array(norm["poke"]["mean"]), np.array(norm["poke"]["std"])
     rows = []
     for i in range(episodes):
+        if i in progress.done:
+            rows += progress.done[i]
+            bar.update(1)
+            continue
+        first = len(rows)
         cell, rng = eps.get(i)
         try:
             row = poke_episode(cell, rng)
         except Discard:
+            progress.add(i, [])
             bar.update(1)
             continue
         if row[S.CONTACT]:  # no response is measured without contact; training leaves these out too
@@ -195,6 +247,7 @@ def eval_poke(eps: EvalEpisodes, episodes: int, net, norm: dict, device, bar) ->
             rows.append({"task": "poke", "episode": i, "policy": "model", "object_id": cell.obj.object_id,
                          "slope": float(row[S.RESPONSE][0]), "intercept": float(row[S.RESPONSE][1]),
                          "pred_slope": float(pred[0]), "pred_intercept": float(pred[1])})
+        progress.add(i, rows[first:])
         bar.update(1)
     return summarise_poke(rows, mean, std), rows
 

@@ -49,13 +49,23 @@ def load(path: Path | str, expect_preset: str | None = None, device: str = "cpu"
         ValueError: it was made with another preset than ``expect_preset``.
     """
     path = checkpoint_path(path)
-    from safetensors import safe_open
+    from safetensors import SafetensorError, safe_open
 
-    with safe_open(str(path), framework="pt") as f:
-        meta = f.metadata()
-    if expect_preset is not None and meta["preset"] != expect_preset:
-        raise ValueError(f"{path} holds a {meta['preset']!r} model, not {expect_preset!r}; pass --arch {meta['preset']}")
-    # Checkpoints written before head_norm existed have none: the paper's heads.
-    net = MultiTaskNet(meta["preset"], tuple(json.loads(meta["tasks"])), json.loads(meta.get("head_norm", "false")))
-    net.load_state_dict(load_file(str(path), device="cpu"))
-    return net.to(device).eval(), json.loads(meta["norm"])
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata() or {}
+        for key in ("preset", "tasks", "norm"):
+            if key not in meta:
+                raise ValueError(f"no {key!r} in its metadata")
+        if expect_preset is not None and meta["preset"] != expect_preset:
+            raise ValueError(f"it holds a {meta['preset']!r} model, not {expect_preset!r}; pass --arch {meta['preset']}")
+        # Checkpoints written before head_norm existed have none: the paper's heads.
+        net = MultiTaskNet(meta["preset"], tuple(json.loads(meta["tasks"])), json.loads(meta.get("head_norm", "false")))
+        net.load_state_dict(load_file(str(path), device="cpu"))
+        norm = json.loads(meta["norm"])
+    except (SafetensorError, OSError, RuntimeError, TypeError, KeyError, json.JSONDecodeError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ValueError(f"{path} is not a train-mtl checkpoint this version can load ({first})") from None
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+    return net.to(device).eval(), norm

@@ -222,9 +222,12 @@ def train_config(sweep: Sweep, counts: dict[str, int], fold: int):
 
 
 def run_key(cfg, fingerprint: list) -> str:
+    from pushgrasp.learn.train import NOT_RESULT_FIELDS
+
     """A hash of everything that decides a run's result: its configuration less where it is
-    written and how many threads or which device computes it, and the data's shards."""
-    fields = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("out", "threads", "device", "data")}
+    written, how many threads or which device computes it, whether it may replace a folder, and
+    the data's shards."""
+    fields = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in NOT_RESULT_FIELDS + ("data",)}
     blob = json.dumps({"config": fields, "data": fingerprint}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

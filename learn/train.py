@@ -104,6 +104,9 @@ class TrainConfig:
     grasp_success_share: float = 0.0
     """Subsample successful grasps in training, validation and test data until they make this
     share of each (the paper's regime: 3K successes of 40K, 0.075); 0: the data as collected."""
+    overwrite: bool = False
+    """Replace a run folder that holds a run of another configuration (its config, metrics and
+    checkpoints are deleted first); without it such a folder is refused."""
 
     def __post_init__(self):
         from pushgrasp.learn.model import PRESETS
@@ -136,10 +139,22 @@ class TrainConfig:
             raise ValueError(f"--grasp-success-share must be in [0, 1), got {self.grasp_success_share}")
         if self.val_max < 1:
             raise ValueError(f"--val-max must be >= 1, got {self.val_max}")
+        if Path(self.out).exists() and not Path(self.out).is_dir():
+            raise ValueError(f"--out {self.out!r} is a file; a run folder is a folder")
 
     @property
     def counts(self) -> dict[str, int]:
         return {"grasp": self.n_grasp, "push": self.n_push, "poke": self.n_poke}
+
+
+def read_fields(task: str) -> list[str]:
+    """The fields training reads of a task's shards (the rest, full frames included, stay on disk)."""
+    from pushgrasp.dataset import schema as S
+
+    return [S.OBJECT_ID, *{"grasp": (S.PATCH, S.ANGLE_INDEX, S.SUCCESS),
+                           "push": (S.IMAGE_BEGIN, S.IMAGE_END, S.ACTION, S.WINDOW_CENTER, S.CONTACT,
+                                    S.OBJECT_POSE, S.POSE_AFTER, S.OBJECT_EXTENT),
+                           "poke": (S.IMAGE, S.RESPONSE, S.CONTACT, S.MATERIAL)}[task]]
 
 
 def _targets(task: str, d: dict) -> dict:
@@ -228,7 +243,7 @@ def load_training_data(cfg: TrainConfig) -> tuple[dict, dict, dict]:
         if not shard_paths(list(cfg.data), task, "train"):
             raise DatasetError(f"no {task}-train-*.h5 shards in {', '.join(cfg.data)}; "
                                f"collect them with 'collect --task {task} --n N --out DIR'")
-        raw = load_task(list(cfg.data), task, "train")
+        raw = load_task(list(cfg.data), task, "train", read_fields(task))
         full = _targets(task, raw)
         pool = np.arange(len(raw[S.OBJECT_ID]))
         if task == "grasp" and cfg.grasp_success_share:
@@ -252,7 +267,7 @@ def load_training_data(cfg: TrainConfig) -> tuple[dict, dict, dict]:
             log.warning("no %s training object falls in the validation share %s: %s has no validation set",
                         task, cfg.val_share, task)
         if shard_paths(list(cfg.data), task, "test"):
-            t = _targets(task, load_task(list(cfg.data), task, "test"))
+            t = _targets(task, load_task(list(cfg.data), task, "test", read_fields(task)))
             if task == "grasp" and cfg.grasp_success_share:
                 t = _rows(t, rare_successes(t["success"], cfg.grasp_success_share, 1))
             test[task] = _measured(task, t, cfg.push_misses)
@@ -400,6 +415,10 @@ def improved(selected: dict, scores: dict, metrics: dict, it: int) -> list[str]:
     return better
 
 
+class TrainingDiverged(RuntimeError):
+    """The loss left the finite numbers; the message names the iteration."""
+
+
 def _device(cfg: TrainConfig):
     import torch
 
@@ -444,7 +463,7 @@ def _step(cfg: TrainConfig, net, opt, sched, dev: dict, stats: dict, rng, device
     opt.step()
     sched.step()
     if not torch.isfinite(loss):
-        raise RuntimeError(f"loss became {loss.item()} at iteration {it}; lower --lr")
+        raise TrainingDiverged(f"the loss became {loss.item()} at iteration {it}; lower --lr")
     return {"iteration": it, "lr": sched.get_last_lr()[0], "loss": loss.item(),
             **{f"loss_{k}": v.item() for k, v in losses.items()}}
 
@@ -457,12 +476,18 @@ LOGGED = [  # the test (and val_) figures of each row of metrics.csv
 class _Log:
     """metrics.csv (and TensorBoard where installed), a row per evaluation."""
 
-    def __init__(self, out: Path, with_val: bool):
+    def __init__(self, out: Path, with_val: bool, resumed_at: int = 0):
         columns = ["iteration", "lr", "loss", "loss_grasp", "loss_push", "loss_poke", *LOGGED,
                    *(f"val_{k}" for k in LOGGED if with_val), "seconds"]
-        self.file = open(out / "metrics.csv", "w", newline="")
+        path = out / "metrics.csv"
+        kept = []
+        if resumed_at and path.is_file():  # the rows up to the state resumed from; later ones are redone
+            with open(path, newline="") as f:
+                kept = [r for r in csv.DictReader(f) if int(r["iteration"]) <= resumed_at]
+        self.file = open(path, "w", newline="")
         self.csv = csv.DictWriter(self.file, fieldnames=columns)
         self.csv.writeheader()
+        self.csv.writerows(kept)
         self.board = None
         try:
             from torch.utils.tensorboard import SummaryWriter
@@ -485,6 +510,69 @@ class _Log:
             self.board.close()
 
 
+NOT_RESULT_FIELDS = ("out", "threads", "device", "overwrite")  # what a run's result does not depend on
+STATE = "state.pt"  # the full training state at the last evaluation, while a run is unfinished
+RUN_OUTPUTS = ("config.json", "metrics.csv", "metrics.json", "model*.safetensors", "tensorboard", STATE)
+
+
+def _save_state(out: Path, it: int, net, opt, sched, rng, progress: dict) -> None:
+    """Everything the next iterations depend on, written atomically: weights, optimiser and
+    schedule, the data order's and dropout's random states, the validation choices so far."""
+    import torch
+
+    state = {"iteration": it, "net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
+             "rng": json.dumps(rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
+             "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+             "progress": json.dumps(progress)}
+    tmp = out / f".{STATE}.{os.getpid()}.tmp"
+    torch.save(state, tmp)
+    os.replace(tmp, out / STATE)
+
+
+def _load_state(out: Path, net, opt, sched, rng) -> tuple[int, dict]:
+    """Restore a run from RUN/state.pt; returns (the iteration it was saved at, progress)."""
+    import torch
+
+    state = torch.load(out / STATE, weights_only=True)
+    net.load_state_dict(state["net"])
+    opt.load_state_dict(state["opt"])
+    sched.load_state_dict(state["sched"])
+    rng.bit_generator.state = json.loads(state["rng"])
+    torch.set_rng_state(state["torch_rng"])
+    if state["cuda_rng"] and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda_rng"])
+    return state["iteration"], json.loads(state["progress"])
+
+
+def _prepare_run_folder(cfg: TrainConfig) -> tuple[Path, bool]:
+    """The run folder and whether to resume it: an unfinished run of the same configuration
+    (a state.pt and no metrics.json) resumes; otherwise a previous run's outputs are deleted,
+    and a run of another configuration is refused unless --overwrite (so a folder never shows
+    one run's config beside another's model)."""
+    import shutil
+
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    old_path = out / "config.json"
+    if old_path.is_file():
+        try:
+            old = json.loads(old_path.read_text())
+        except json.JSONDecodeError:
+            old = {}
+        new = dataclasses.asdict(cfg)
+        diff = {k: (old.get(k), v) for k, v in new.items() if k not in NOT_RESULT_FIELDS
+                and (list(old[k]) if isinstance(old.get(k), list) else old.get(k)) != (list(v) if isinstance(v, tuple) else v)}
+        if diff and not cfg.overwrite:
+            raise ValueError(f"{out} holds a run of another configuration (old, new: {diff}); use another --out "
+                             f"or --overwrite to replace it")
+        if not diff and (out / STATE).is_file() and not (out / "metrics.json").is_file():
+            return out, True
+    for pattern in RUN_OUTPUTS:
+        for p in out.glob(pattern):
+            shutil.rmtree(p) if p.is_dir() else p.unlink()
+    return out, False
+
+
 def run(cfg: TrainConfig) -> dict:
     """Train as ``cfg`` says; returns the final test metrics (also in RUN/metrics.json)."""
     import torch
@@ -501,19 +589,22 @@ def run(cfg: TrainConfig) -> dict:
         split_truth(arrays)
     norm = normalisation(train, cfg.augment)
     ceiling = ceilings(train, test, truth_train, truth_test, norm)
-    out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out, resume = _prepare_run_folder(cfg)
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg) | {"resolved_device": str(device)}, indent=1))
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     net = MultiTaskNet(cfg.arch, tuple(train), head_norm=cfg.head_norm).to(device)
     opt, sched = _optimiser(cfg, net)
+    done, progress = _load_state(out, net, opt, sched, rng) if resume else (0, {})
     dev = {task: {k: torch.as_tensor(v) for k, v in arrays.items()} for task, arrays in train.items()}
     stats = {task: (torch.tensor(n["mean"]), torch.tensor(n["std"])) for task, n in norm.items()}
-    selected: dict = {}  # task -> the iteration its validation figure chose, with its test figures
-    metrics, val_metrics, log = {}, {}, _Log(out, bool(val))
-    start = time.perf_counter()
-    bar = tqdm(range(1, cfg.iters + 1), desc="train-mtl", unit="it", mininterval=0.1 if sys.stderr.isatty() else 30)
+    # task -> the iteration its validation figure chose, with its test figures
+    selected: dict = progress.get("selected", {})
+    metrics, val_metrics = progress.get("metrics", {}), progress.get("val_metrics", {})
+    log = _Log(out, bool(val), resumed_at=done)
+    start = time.perf_counter() - progress.get("seconds", 0.0)
+    bar = tqdm(range(done + 1, cfg.iters + 1), desc="train-mtl", unit="it", initial=done, total=cfg.iters,
+               mininterval=0.1 if sys.stderr.isatty() else 30)
     try:
         for it in bar:
             row = _step(cfg, net, opt, sched, dev, stats, rng, device, it)
@@ -529,6 +620,8 @@ def run(cfg: TrainConfig) -> dict:
                                         extra={"counts": cfg.counts, "iteration": it, "selected_by": task})
                 row["seconds"] = time.perf_counter() - start
                 log.write(row)
+                _save_state(out, it, net, opt, sched, rng, {"selected": selected, "metrics": metrics,
+                                                             "val_metrics": val_metrics, "seconds": row["seconds"]})
             bar.set_postfix({k: f"{v:.3f}" for k, v in row.items() if k.startswith("loss")}, refresh=False)
     finally:
         log.close()
@@ -540,7 +633,8 @@ def run(cfg: TrainConfig) -> dict:
                           for name, split in (("train", train), ("test", test), ("val", val))}}
     tmp = out / ".metrics.json.tmp"
     tmp.write_text(json.dumps(final, indent=1))
-    os.replace(tmp, out / "metrics.json")
+    os.replace(tmp, out / "metrics.json")  # the run is finished once this exists
+    (out / STATE).unlink(missing_ok=True)
     return final
 
 
@@ -554,8 +648,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = build(TrainConfig, a)
         m = run(cfg)
-    except (ValueError, FileNotFoundError, DatasetError) as err:
+    except (ValueError, FileNotFoundError, DatasetError, TrainingDiverged) as err:
         print(f"train-mtl: error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # a full disk, a folder that vanished
+        print(f"train-mtl: error: {err.strerror or err}: {err.filename or a.out}", file=sys.stderr)
         return 2
     shown = {k: round(v, 4) for k, v in m.items()
              if k in ("grasp_error", "push_mse", "push_mse_ceiling", "push_mse_mean", "poke_mse", "poke_mse_ceiling",

@@ -171,3 +171,112 @@ def test_push_misses_are_left_out_of_the_push_loss_unless_kept(data, tmp_path, k
     assert m["train_counts"]["push"] == (6 if keep else 6 - marked)
     assert m["test_counts"]["push"] < 6 or keep
     assert {"push_mse_ceiling", "push_mse_mean"} <= m.keys()
+
+
+def test_a_run_folder_of_another_config_is_refused_unless_overwritten(data, tmp_path, capsys):
+    args = ["--data", str(data), "--n-grasp", "6", "--iters", "2", "--batch", "4", "--out", str(tmp_path)]
+    assert train(args) == 0
+    assert train([*args, "--lr", "1e6"]) == 2
+    assert "holds a run of another configuration" in capsys.readouterr().err
+    assert json.loads((tmp_path / "config.json").read_text())["lr"] == 0.002  # untouched
+    assert train([*args, "--lr", "0.01", "--overwrite"]) == 0
+    assert json.loads((tmp_path / "config.json").read_text())["lr"] == 0.01
+
+
+def test_a_diverging_run_ends_in_an_error_line_and_leaves_no_model(data, tmp_path, capsys):
+    assert train(["--data", str(data), "--n-grasp", "6", "--iters", "50", "--batch", "4", "--lr", "1e12",
+                  "--optimizer", "adam", "--out", str(tmp_path)]) == 2
+    assert "the loss became" in capsys.readouterr().err
+    assert not (tmp_path / "model.safetensors").exists() and not (tmp_path / "metrics.json").exists()
+
+
+def test_out_naming_a_file_is_an_error(data, tmp_path, capsys):
+    (tmp_path / "f").write_text("")
+    assert train(["--data", str(data), "--n-grasp", "4", "--out", str(tmp_path / "f")]) == 2
+    assert "is a file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("content", [b"not a checkpoint at all", b"\x08\x00\x00\x00\x00\x00\x00\x00{}"])
+def test_a_broken_checkpoint_is_named(data, tmp_path, capsys, content):
+    (tmp_path / "model.safetensors").write_bytes(content)
+    assert evaluate(["--checkpoint", str(tmp_path), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "model.safetensors is not a train-mtl checkpoint" in err and "Traceback" not in err
+    assert collect(["--task", "grasp", "--n", "2", "--out", str(tmp_path / "d"), "--model", str(tmp_path)]) == 2
+    assert "not a train-mtl checkpoint" in capsys.readouterr().err
+
+
+def test_a_killed_run_resumes_to_the_same_weights(data, tmp_path):
+    """SIGKILL after a saved state, then the same command: the weights and the validation choices
+    equal those of a run never interrupted."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from safetensors.numpy import load_file
+
+    args = ["--data", str(data), "--n-grasp", "4", "--n-push", "3", "--n-poke", "3", "--iters", "400",
+            "--batch", "4", "--eval-every", "5", "--val-share", "0.3", "--threads", "1"]
+    assert train([*args, "--out", str(tmp_path / "whole")]) == 0
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen([sys.executable, "-m", "pushgrasp.learn.train", *args, "--out", str(cut)],
+                            stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not (cut / "state.pt").exists() and time.time() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (cut / "metrics.json").exists(), "the run finished before it was killed: give it more iterations"
+    assert train([*args, "--out", str(cut)]) == 0
+    a, b = load_file(str(tmp_path / "whole" / "model.safetensors")), load_file(str(cut / "model.safetensors"))
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    ma, mb = (json.loads((d / "metrics.json").read_text()) for d in (tmp_path / "whole", cut))
+    assert ma["selected"] == mb["selected"] and ma["grasp_error"] == mb["grasp_error"]
+    assert not (cut / "state.pt").exists()
+    rows = (cut / "metrics.csv").read_text().splitlines()[1:]
+    assert [r.split(",")[0] for r in rows] == [str(i) for i in range(5, 401, 5)]
+
+
+def test_a_killed_evaluation_resumes_to_the_same_figures(run_dir, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    args = ["--checkpoint", str(run_dir), "--task", "grasp", "--episodes", "30", "--rollout-images", "1"]
+    assert evaluate([*args, "--out", str(tmp_path / "whole")]) == 0
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen([sys.executable, "-m", "pushgrasp.evaluate.cli", *args, "--out", str(cut)],
+                            stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+    progress = cut / ".progress-grasp.jsonl"
+    deadline = time.time() + 120
+    while (not progress.exists() or len(progress.read_text().splitlines()) < 5) and time.time() < deadline:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (cut / "results.json").exists()
+    assert evaluate([*args, "--out", str(cut)]) == 0
+    assert json.loads((cut / "results.json").read_text()) == json.loads((tmp_path / "whole/results.json").read_text())
+    assert (cut / "episodes.csv").read_text() == (tmp_path / "whole/episodes.csv").read_text()
+    assert not progress.exists()
+
+
+def test_an_unreachable_grasp_fails_its_episode_and_the_evaluation_goes_on(run_dir, tmp_path, monkeypatch):
+    from pushgrasp.episodes.scene import Discard
+    from pushgrasp.evaluate import rollouts
+
+    real, calls = rollouts.execute_grasp, []
+
+    def sometimes_unreachable(cell, action):
+        calls.append(1)
+        if len(calls) % 3 == 2:  # the random baseline's grasp of every episode
+            raise Discard("target unreachable")
+        return real(cell, action)
+
+    monkeypatch.setattr(rollouts, "execute_grasp", sometimes_unreachable)
+    r = evaluate_run(EvalConfig(checkpoint=str(run_dir), task="grasp", episodes=3, out=str(tmp_path)))
+    assert r["grasp"]["random"]["trials"] == 3 and r["grasp"]["random"]["successes"] == 0
+    assert "target unreachable" in (tmp_path / "episodes.csv").read_text()

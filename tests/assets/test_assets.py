@@ -115,3 +115,16 @@ def test_a_build_that_imports_nothing_keeps_the_index(tmp_path):
     _, summary = _build(tmp_path, source=str(tmp_path / "empty"))
     assert summary["imported"] == 0
     assert (tmp_path / "out/objects.json").read_bytes() == before
+
+
+def test_rejections_and_rescaling_are_reported_per_file(tmp_path):
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "one_face.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    (src / "garbage.obj").write_text("this is not a mesh\n")
+    trimesh.creation.box(extents=(50, 30, 20)).export(src / "in_mm.stl")  # 50 units: rescaled by 0.0024
+    _, summary = _build(tmp_path, source=str(src))
+    reasons = {s["skipped"].split("/")[-1]: s["reason"] for s in summary["skipped"]}
+    assert "1 face(s)" in reasons["one_face.obj"] and "no faces" in reasons["garbage.obj"]
+    assert [r["file"].split("/")[-1] for r in summary["rescaled"]] == ["in_mm.stl"]
+    assert summary["rescaled"][0]["scale"] == pytest.approx(0.12 / 50)

@@ -84,6 +84,59 @@ def test_other_config_is_refused(tmp_path):
     assert summary["written"] + sum(summary["discarded"].values()) == 2
 
 
+def test_a_second_writer_is_refused_while_the_first_holds_the_folder(tmp_path, capsys):
+    import fcntl
+
+    tmp_path.mkdir(exist_ok=True)
+    with open(tmp_path / ".collect.lock", "w") as held:  # as a running collect holds it
+        fcntl.flock(held, fcntl.LOCK_EX)
+        held.write("pid 4242")
+        held.flush()
+        assert main(["--task", "grasp", "--n", "2", "--out", str(tmp_path), "--workers", "1"]) == 2
+        assert "being written by another collect (pid 4242)" in capsys.readouterr().err
+    assert not list(tmp_path.glob("*.h5"))
+    assert main(["--task", "grasp", "--n", "2", "--out", str(tmp_path), "--workers", "1"]) == 0  # released
+
+
+def test_the_same_folder_spelled_otherwise_resumes(tmp_path, monkeypatch):
+    _collect(tmp_path / "k", "grasp", n=4)
+    monkeypatch.chdir(tmp_path)
+    summary = run(CollectConfig(task="grasp", n=4, out="k/", workers=1, shard_size=2))
+    assert summary["shards_resumed"] == 2
+
+
+def test_a_larger_n_extends_to_the_same_data_as_asking_for_it_at_once(tmp_path):
+    _collect(tmp_path / "whole", "grasp", n=9)
+    _collect(tmp_path / "grown", "grasp", n=5)  # its last shard holds one episode of two
+    summary = _collect(tmp_path / "grown", "grasp", n=9)
+    assert summary["shards_resumed"] == 2 and summary["shards"] == 5
+    a, b = load_task([tmp_path / "whole"], "grasp", "train"), load_task([tmp_path / "grown"], "grasp", "train")
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    with pytest.raises(ValueError, match="beyond --n 4 .*at least --n 10"):
+        _collect(tmp_path / "grown", "grasp", n=4)
+
+
+def test_shards_of_another_config_are_refused_without_the_run_record(tmp_path):
+    _collect(tmp_path, "grasp", n=4, seed=5)
+    (tmp_path / "collect-grasp-train.json").unlink()
+    with pytest.raises(ValueError, match="grasp-train-00000.h5 holds grasp/train data made with another config"):
+        _collect(tmp_path, "grasp", n=4, seed=7)
+
+
+def test_a_shard_shorter_than_it_says_is_collected_again(tmp_path):
+    _collect(tmp_path, "grasp", n=4)
+    whole = load_task([tmp_path], "grasp", "train")
+    with h5py.File(tmp_path / "grasp-train-00001.h5", "a") as f:  # a write that went wrong
+        data = f[S.SUCCESS][()]
+        del f[S.SUCCESS]
+        f[S.SUCCESS] = data[:1]
+    assert _collect(tmp_path, "grasp", n=4)["shards_resumed"] == 1
+    again = load_task([tmp_path], "grasp", "train")
+    for key in whole:
+        np.testing.assert_array_equal(whole[key], again[key], err_msg=key)
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--task", "grasp", "--n", "0"], "--n must be at least 1"),
     (["--task", "lift", "--n", "3"], "unknown task"),
@@ -189,3 +242,67 @@ def test_dataset_format_doc_names_every_declared_field():
     for task, fields in S.FIELDS.items():
         for key in fields:
             assert f"`{key}`" in doc, (task, key)
+
+
+def test_ctrl_c_ends_in_one_line_and_the_run_resumes(tmp_path):
+    args = [sys.executable, "-m", "pushgrasp.collect.cli", "--task", "grasp", "--n", "40", "--shard-size", "2",
+            "--workers", "2", "--out", str(tmp_path)]
+    proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.time() + 120
+    while not list(tmp_path.glob("grasp-train-*.h5")) and time.time() < deadline:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal sends it: to the driver and its workers
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted; the finished shards are kept" in err
+    assert main(["--task", "grasp", "--n", "40", "--shard-size", "2", "--workers", "1", "--out", str(tmp_path)]) == 0
+
+
+def test_an_object_that_does_not_compile_is_named(tmp_path, box, capsys):
+    import dataclasses
+    import shutil
+
+    from pushgrasp.envs.workcell import Workcell
+
+    bad = dataclasses.replace(box, object_id="lopsided", fullinertia=(1e-4, 1e-4, 1e-4, 5e-4, 0.0, 0.0))
+    with pytest.raises(ValueError, match="object lopsided .*does not compile.*inertia"):
+        Workcell(bad)
+    shutil.copytree(box.visual.parent, tmp_path / "m")
+    (tmp_path / "objects.json").write_text("{ not json")
+    assert main(["--task", "grasp", "--n", "2", "--objects", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert "objects.json is not a readable object index" in capsys.readouterr().err
+
+
+def test_a_bounded_workcell_cache_changes_no_data(tmp_path, monkeypatch):
+    """Workcells beyond the bound are closed and rebuilt when their object comes back."""
+    import pushgrasp.envs.workcell as W
+
+    _collect(tmp_path / "kept", "grasp", n=12, shard_size=12)
+    monkeypatch.setattr(W, "CACHED_WORKCELLS", 1)
+    _collect(tmp_path / "rebuilt", "grasp", n=12, shard_size=12)
+    a, b = load_task([tmp_path / "kept"], "grasp", "train"), load_task([tmp_path / "rebuilt"], "grasp", "train")
+    assert len(set(a[S.OBJECT_ID])) > 3  # the objects change from episode to episode
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_a_full_disk_ends_in_an_error_line(tmp_path, monkeypatch, capsys):
+    import errno
+
+    from pushgrasp.dataset import writer
+
+    def full(self):
+        raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+
+    monkeypatch.setattr(writer.ShardWriter, "finalize", full)
+    assert main(["--task", "grasp", "--n", "2", "--out", str(tmp_path), "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "error: No space left on device" in err and "grasp-train-00000.h5" in err and "Traceback" not in err
+
+
+def test_a_push_shard_without_a_field_training_needs_is_named(tmp_path):
+    _collect(tmp_path, "push", n=2)
+    with h5py.File(next(tmp_path.glob("push-train-*.h5")), "a") as f:
+        del f[S.WINDOW_CENTER]
+    with pytest.raises(DatasetError, match="lacks the field 'window_center'"):
+        load_task([tmp_path], "push", "train")
