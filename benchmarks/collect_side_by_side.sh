@@ -7,7 +7,7 @@
 # Prints episodes/s, worker time over mj_step time and mj_step ms per written episode.
 set -euo pipefail
 old=$(realpath "$1"); new=$(realpath "$2"); task=$3; n=$4
-py=$(realpath "$(dirname "$0")/../.venv/bin/python")
+py="$(cd "$(dirname "$0")/.." && pwd)/.venv/bin/python"  # not resolved: the venv is known by this path
 out=$(mktemp -d)
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 site=$(mktemp -d)

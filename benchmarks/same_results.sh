@@ -8,7 +8,7 @@
 # checkout's .venv. Prints "identical" or each difference.
 set -euo pipefail
 here=$(realpath "$(dirname "$0")")
-py=$(realpath "$here/../.venv/bin/python")
+py="$(cd "$here/.." && pwd)/.venv/bin/python"  # not resolved: the venv is known by this path
 work=$(mktemp -d)
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 for side in old new; do
