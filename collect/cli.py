@@ -73,7 +73,7 @@ class CollectConfig:
         if self.model is not None and self.task != "grasp":
             raise ValueError(f"--model chooses grasps; it does not apply to --task {self.task}")
 
-    def data_fields(self) -> dict:
+    def data_fields(self, model_hash: str | None = None) -> dict:
         """The fields that decide the data; how many, where they go, workers and overwrite do not. The
         object set is recorded by the hash of its index, wherever its folder lies."""
         from pushgrasp.assets.index import load_objects
@@ -86,11 +86,7 @@ class CollectConfig:
 
         d["format_version"] = FORMAT_VERSION  # shards of another version are never resumed into
         if self.model is not None:  # the weights decide the data, wherever the file lies
-            import hashlib
-
-            from pushgrasp.learn.checkpoint import checkpoint_path
-
-            d["model"] = hashlib.sha256(checkpoint_path(self.model).read_bytes()).hexdigest()[:24]
+            d["model"] = model_hash
         return d
 
 
@@ -117,12 +113,7 @@ def _policy(task: str, model: str | None):
 
     if model is None:
         return make(task, "random")
-    import torch
-
-    from pushgrasp.learn.checkpoint import load
-
-    torch.set_num_threads(1)  # one process per core already
-    return make(task, "model", net=load(model)[0])
+    return make(task, "model", checkpoint=model, threads=1)  # threads: one process per core already
 
 
 def _cell(obj):
@@ -331,12 +322,12 @@ def run(cfg: CollectConfig) -> dict:
 
     if not load_objects(cfg.objects).split(cfg.split):  # fails early on a bad folder
         raise ValueError(f"the object set has no {cfg.split!r} objects")
+    model_hash = None
     if cfg.model is not None:  # a wrong checkpoint fails here, not in every worker
         from pushgrasp.episodes.policies import make
-        from pushgrasp.learn.checkpoint import load
 
-        make("grasp", "model", net=load(cfg.model)[0])
-    fields = cfg.data_fields()  # once: with --model it hashes the checkpoint
+        model_hash = make("grasp", "model", checkpoint=cfg.model).fingerprint
+    fields = cfg.data_fields(model_hash)
     out, lock = _prepare_out(cfg, fields)
     try:
         return _collect(cfg, out, fields)

@@ -124,7 +124,7 @@ def heuristic_grasp() -> Callable[[Observation, np.random.Generator], GraspActio
     return policy
 
 
-register("grasp", "model", "pushgrasp.learn.policy:GraspChooser", 0,
+register("grasp", "model", "pushgrasp.learn.policy:grasp_model", 0,
          "a trained grasp head's best of its candidate points x 18 angles (also the staged chooser of collect --model)")
 register("grasp", "random", random_grasp, 1, random_grasp.__doc__)
 register("grasp", "heuristic", heuristic_grasp, 2, heuristic_grasp.__doc__)

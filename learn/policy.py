@@ -60,6 +60,28 @@ class GraspChooser:
         return GraspAction(cands[k], int(a), float(1 / (1 + np.exp(-scores[k, a]))))
 
 
+def grasp_model(net=None, checkpoint: str | None = None, device="cpu", candidates: int = CANDIDATES,
+                symmetries: bool = False, threads: int = 0) -> GraspChooser:
+    """The registry's grasp "model" policy, from a network or a train-mtl run (or its
+    checkpoint file); ``threads`` > 0 sets torch's CPU threads first. Its ``fingerprint`` is the
+    first 24 hex digits of the checkpoint's SHA-256 (None for a network given directly)."""
+    fingerprint = None
+    if net is None:
+        import hashlib
+
+        import torch
+
+        from pushgrasp.learn.checkpoint import checkpoint_path, load
+
+        if threads:
+            torch.set_num_threads(threads)
+        net = load(checkpoint)[0]
+        fingerprint = hashlib.sha256(checkpoint_path(checkpoint).read_bytes()).hexdigest()[:24]
+    chooser = GraspChooser(net, device, candidates, symmetries)
+    chooser.fingerprint = fingerprint
+    return chooser
+
+
 PUSH_Z_MAX = 0.05  # m, highest push the model's action is clipped to
 
 

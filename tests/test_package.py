@@ -91,3 +91,31 @@ def test_the_readmes_random_agent_runs(capsys):
     exec(compile(code, "README.md", "exec"), {})
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 10 and all(line.split()[2] in ("0.0", "1.0") for line in lines)
+
+
+LAYERS = {  # what each layer may import of pushgrasp (besides the root's config and headless)
+    "assets": {"assets"},
+    "envs": {"assets", "envs"},
+    "dataset": {"dataset"},
+    "episodes": {"assets", "envs", "dataset", "episodes"},
+    "collect": {"assets", "envs", "dataset", "episodes", "collect"},
+    "learn": {"assets", "envs", "dataset", "episodes", "learn"},
+    "evaluate": {"assets", "envs", "dataset", "episodes", "learn", "evaluate"},
+}
+
+
+@pytest.mark.parametrize("layer", LAYERS)
+def test_each_layer_imports_only_what_lies_above_it(layer):
+    """The model policies are reached through the registry by name, never by an import."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    for path in sorted((root / layer).glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module] if isinstance(node, ast.ImportFrom) and node.module else []
+            for name in names:
+                parts = name.split(".")
+                if parts[0] == "pushgrasp" and len(parts) > 1 and parts[1] not in ("config",):
+                    assert parts[1] in LAYERS[layer], f"{path.name} imports {name}"
