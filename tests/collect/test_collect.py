@@ -247,7 +247,9 @@ def test_dataset_format_doc_names_every_declared_field():
 def test_ctrl_c_ends_in_one_line_and_the_run_resumes(tmp_path):
     args = [sys.executable, "-m", "pushgrasp.collect.cli", "--task", "grasp", "--n", "40", "--shard-size", "2",
             "--workers", "2", "--out", str(tmp_path)]
-    proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # SIGINT as an interactive shell leaves it (a shell runs background jobs with it ignored)
+    proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
     while not list(tmp_path.glob("grasp-train-*.h5")) and time.time() < deadline:
         time.sleep(0.05)
