@@ -446,26 +446,31 @@ def _optimiser(cfg: TrainConfig, net):
     return opt, torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
 
 
-def _step(cfg: TrainConfig, net, opt, sched, dev: dict, stats: dict, rng, device, it: int) -> dict:
-    """One iteration: a batch of every task, the joint loss, one optimiser step; the log row."""
+def _step(cfg: TrainConfig, loss_of, opt, sched, dev: dict, stats: dict, rng, ranks, it: int) -> dict:
+    """One iteration: a batch of every task (this rank's share of the global one), the joint
+    loss, one optimiser step; the log row (losses averaged over the ranks)."""
     import torch
 
     from pushgrasp.learn import augment
 
-    b = {t: _batch(dev[t], rng.integers(0, len(next(iter(dev[t].values()))), cfg.batch), t,
-                   augment.sample(cfg.batch, rng) if cfg.augment else None) for t in dev}
+    b = {}
+    for t in dev:
+        idx = rng.integers(0, len(next(iter(dev[t].values()))), cfg.batch)
+        g = augment.sample(cfg.batch, rng) if cfg.augment else None
+        b[t] = _batch(dev[t], ranks.share(idx), t, None if g is None else ranks.share(g))
     for t, (mean, std) in stats.items():
         b[t]["target"] = (b[t]["target"] - mean) / std
-    losses = joint_losses(net, b, device)
+    losses = loss_of(b)
     loss = sum(losses.values())
     opt.zero_grad(set_to_none=True)
     loss.backward()
     opt.step()
     sched.step()
+    loss = ranks.mean(loss)
     if not torch.isfinite(loss):
         raise TrainingDiverged(f"the loss became {loss.item()} at iteration {it}; lower --lr")
     return {"iteration": it, "lr": sched.get_last_lr()[0], "loss": loss.item(),
-            **{f"loss_{k}": v.item() for k, v in losses.items()}}
+            **{f"loss_{k}": ranks.mean(v).item() for k, v in losses.items()}}
 
 
 LOGGED = [  # the test (and val_) figures of each row of metrics.csv
@@ -573,15 +578,47 @@ def _prepare_run_folder(cfg: TrainConfig) -> tuple[Path, bool]:
     return out, False
 
 
+def _evaluation(cfg: TrainConfig, out: Path, net, norm: dict, test: dict, val: dict, selected: dict,
+                it: int, device) -> dict:
+    """Test (and validation) figures at iteration ``it``; a task's checkpoint when its
+    validation figure improved. Returns the figures for the log row."""
+    from pushgrasp.learn import checkpoint
+
+    metrics = evaluate(net, test, norm, device)
+    row = dict(metrics)
+    if val:
+        scores = evaluate(net, val, norm, device)
+        row |= {f"val_{k}": v for k, v in scores.items()}
+        for task in improved(selected, scores, metrics, it):
+            checkpoint.save(out / f"model-{task}.safetensors", net, norm,
+                            extra={"counts": cfg.counts, "iteration": it, "selected_by": task})
+    return row
+
+
+def _start(cfg: TrainConfig, ranks, device, net, opt, sched, rng) -> tuple:
+    """Rank 0 prepares the run folder; every rank learns whether to resume, and from what."""
+    out, resume = _prepare_run_folder(cfg) if ranks.main else (Path(cfg.out), False)
+    if ranks.main:
+        (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg) | {"resolved_device": str(device)},
+                                                    indent=1))
+    resume = ranks.broadcast(resume)
+    done, progress = _load_state(out, net, opt, sched, rng) if resume else (0, {})
+    return out, done, progress
+
+
 def run(cfg: TrainConfig) -> dict:
-    """Train as ``cfg`` says; returns the final test metrics (also in RUN/metrics.json)."""
+    """Train as ``cfg`` says; returns the final test metrics (also in RUN/metrics.json), on
+    every rank but 0 of a torchrun an empty dict."""
     import torch
     from tqdm import tqdm
 
-    from pushgrasp.learn import checkpoint
+    from pushgrasp.learn import checkpoint, distributed
     from pushgrasp.learn.model import MultiTaskNet
 
     device = _device(cfg)
+    ranks = distributed.setup(device.type == "cuda")
+    if cfg.batch % ranks.world:
+        raise ValueError(f"--batch {cfg.batch} does not split into {ranks.world} equal shares, one per process")
     train, val, test = load_training_data(cfg)
     truth_train = {t: split_truth(a) for t, a in train.items()}
     truth_test = {t: split_truth(a) for t, a in test.items()}
@@ -589,48 +626,45 @@ def run(cfg: TrainConfig) -> dict:
         split_truth(arrays)
     norm = normalisation(train, cfg.augment)
     ceiling = ceilings(train, test, truth_train, truth_test, norm)
-    out, resume = _prepare_run_folder(cfg)
-    (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg) | {"resolved_device": str(device)}, indent=1))
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     net = MultiTaskNet(cfg.arch, tuple(train), head_norm=cfg.head_norm).to(device)
+    if ranks.world > 1:
+        distributed.global_batchnorm(net)
     opt, sched = _optimiser(cfg, net)
-    done, progress = _load_state(out, net, opt, sched, rng) if resume else (0, {})
+    out, done, progress = _start(cfg, ranks, device, net, opt, sched, rng)
+    loss_of = distributed.loss_module(net, device, ranks)
     dev = {task: {k: torch.as_tensor(v) for k, v in arrays.items()} for task, arrays in train.items()}
     stats = {task: (torch.tensor(n["mean"]), torch.tensor(n["std"])) for task, n in norm.items()}
-    # task -> the iteration its validation figure chose, with its test figures
-    selected: dict = progress.get("selected", {})
-    metrics, val_metrics = progress.get("metrics", {}), progress.get("val_metrics", {})
-    log = _Log(out, bool(val), resumed_at=done)
+    selected: dict = progress.get("selected", {})  # task -> the iteration its validation figure chose
+    figures = progress.get("figures", {})
+    log = _Log(out, bool(val), resumed_at=done) if ranks.main else None
     start = time.perf_counter() - progress.get("seconds", 0.0)
     bar = tqdm(range(done + 1, cfg.iters + 1), desc="train-mtl", unit="it", initial=done, total=cfg.iters,
-               mininterval=0.1 if sys.stderr.isatty() else 30)
+               mininterval=0.1 if sys.stderr.isatty() else 30, disable=not ranks.main)
     try:
         for it in bar:
-            row = _step(cfg, net, opt, sched, dev, stats, rng, device, it)
-            if it % cfg.eval_every == 0 or it == cfg.iters:
-                metrics = evaluate(net, test, norm, device)
-                row |= metrics
-                if val:
-                    scores = evaluate(net, val, norm, device)
-                    val_metrics = {f"val_{k}": v for k, v in scores.items()}
-                    row |= val_metrics
-                    for task in improved(selected, scores, metrics, it):
-                        checkpoint.save(out / f"model-{task}.safetensors", net, norm,
-                                        extra={"counts": cfg.counts, "iteration": it, "selected_by": task})
-                row["seconds"] = time.perf_counter() - start
+            row = _step(cfg, loss_of, opt, sched, dev, stats, rng, ranks, it)
+            if ranks.main and (it % cfg.eval_every == 0 or it == cfg.iters):
+                figures = _evaluation(cfg, out, net, norm, test, val, selected, it, device)
+                row |= figures | {"seconds": time.perf_counter() - start}
                 log.write(row)
-                _save_state(out, it, net, opt, sched, rng, {"selected": selected, "metrics": metrics,
-                                                             "val_metrics": val_metrics, "seconds": row["seconds"]})
+                _save_state(out, it, net, opt, sched, rng, {"selected": selected, "figures": figures,
+                                                             "seconds": row["seconds"]})
             bar.set_postfix({k: f"{v:.3f}" for k, v in row.items() if k.startswith("loss")}, refresh=False)
     finally:
-        log.close()
+        if log:
+            log.close()
+    ranks.barrier()
+    distributed.close(ranks)
+    if not ranks.main:
+        return {}
     seconds = time.perf_counter() - start
     checkpoint.save(out / checkpoint.CHECKPOINT, net, norm,
                     extra={"counts": cfg.counts, "iters": cfg.iters, "seconds": seconds})
-    final = metrics | val_metrics | ceiling | {"iterations": cfg.iters, "seconds": seconds, "selected": selected,
-                       **{f"{name}_counts": {t: len(next(iter(a.values()))) for t, a in split.items()}
-                          for name, split in (("train", train), ("test", test), ("val", val))}}
+    final = figures | ceiling | {"iterations": cfg.iters, "seconds": seconds, "selected": selected,
+                                 **{f"{name}_counts": {t: len(next(iter(a.values()))) for t, a in split.items()}
+                                    for name, split in (("train", train), ("test", test), ("val", val))}}
     tmp = out / ".metrics.json.tmp"
     tmp.write_text(json.dumps(final, indent=1))
     os.replace(tmp, out / "metrics.json")  # the run is finished once this exists
@@ -648,6 +682,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = build(TrainConfig, a)
         m = run(cfg)
+        if not m:  # a rank of a torchrun other than 0: rank 0 reports
+            return 0
     except (ValueError, FileNotFoundError, DatasetError, TrainingDiverged) as err:
         print(f"train-mtl: error: {err}", file=sys.stderr)
         return 2
