@@ -19,8 +19,9 @@ parameters in the table frame (m, rad); the reward and ``info`` come from the ou
   ``info`` holds the response (slope N/mm, intercept N) and the force samples.
 
 An action the arm cannot reach, or a poke where the probe cannot press, gets reward 0 (push:
-judged where the object is) with the reason in ``info["reason"]``. ``reset(seed=s)`` repeats
-exactly for the same ``s``. ``DmEnv(task)`` is the same environment behind the
+judged where the object is) with the reason in ``info["reason"]``. ``reset(seed=s)`` gives the
+same scene and observation, bit for bit, for the same ``s`` (an outcome repeats to within
+1e-12 m). ``DmEnv(task)`` is the same environment behind the
 ``dm_env.Environment`` interface, for dm_control users.
 
 Rendering needs a GL backend: without a display, set ``MUJOCO_GL=egl`` before mujoco is first
@@ -40,6 +41,7 @@ from gymnasium import spaces
 from pushgrasp.dataset import schema as S
 from pushgrasp.episodes.policies import GraspAction, PushAction, make
 from pushgrasp.episodes.scene import PUSH_HEIGHT, PUSH_REACH, Discard, Observation, guarded, look
+from pushgrasp.episodes.tasks import POKE_STILL
 
 RESET_TRIES = 10  # scenes drawn before reset gives up (an object that rolls off the table, ...)
 PUSH_Z_MAX = 0.05  # m, highest push an action may ask for
@@ -51,6 +53,7 @@ class PushgraspEnv(gymnasium.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1}
     task = ""
+    still = 0.0  # s, the longest wait for the object to come to rest before the observation
 
     def __init__(self, objects: str | None = None, split: str = "train", render_mode: str | None = None):
         from pushgrasp.assets.index import load_objects
@@ -65,7 +68,7 @@ class PushgraspEnv(gymnasium.Env):
         image = spaces.Box(0, 255, (IMAGE_SIZE, IMAGE_SIZE, 3), np.uint8)
         self.observation_space = spaces.Dict(self._observation_spaces(image))
         self.cell = None
-        self.obs: Observation | None = None
+        self.obs: Observation | None = None  # None: no episode under way (reset first)
 
     def _observation_spaces(self, image: spaces.Box) -> dict:
         return {"image": image}
@@ -87,7 +90,7 @@ class PushgraspEnv(gymnasium.Env):
             obj = self.objects[int(self.np_random.integers(len(self.objects)))]
             scene_seed = int(self.np_random.integers(2**63))
             try:
-                return scene_seed, observe(self._workcell(obj), np.random.default_rng(scene_seed))
+                return scene_seed, observe(self._workcell(obj), np.random.default_rng(scene_seed), still=self.still)
             except Discard:
                 continue
         raise RuntimeError(f"no scene could be set up in {RESET_TRIES} draws")
@@ -105,10 +108,12 @@ class PushgraspEnv(gymnasium.Env):
 
     def step(self, action):
         if self.obs is None:
-            raise RuntimeError("call reset() before step()")
+            raise RuntimeError("the episode is over (one primitive each): call reset() before step()")
         reward, info = self._act(np.asarray(action, dtype=np.float64))
         self.obs = look(self.cell)
-        return self._observation(), float(reward), True, False, self._info() | info
+        result = self._observation(), float(reward), True, False, self._info() | info
+        self.obs = None
+        return result
 
     def _act(self, action: np.ndarray) -> tuple[float, dict]:
         raise NotImplementedError
@@ -118,8 +123,8 @@ class PushgraspEnv(gymnasium.Env):
         heuristic, model with ``net=...``) takes on the current observation, in this
         environment's action space: the baselines of collection and evaluation, for an agent
         to be compared with."""
-        from pushgrasp.episodes.policies import make
-
+        if self.obs is None:
+            raise RuntimeError("no episode under way: call reset() first")
         return self._to_action(make(self.task, name, **kwargs)(self.obs, np.random.default_rng(seed)))
 
     def _to_action(self, chosen) -> np.ndarray:
@@ -216,23 +221,11 @@ def _push(cell, action: PushAction):
 
 class PokeEnv(PushgraspEnv):
     task = "poke"
+    still = POKE_STILL  # as collection waits: a rolling object would slip from under the probe
 
     def __init__(self, **kw):
         super().__init__(**kw)
         self.action_space = spaces.Box(np.full(2, -PUSH_REACH, np.float32), np.full(2, PUSH_REACH, np.float32))
-
-    def _scene(self):
-        from pushgrasp.episodes.scene import observe
-        from pushgrasp.episodes.tasks import POKE_STILL
-
-        for _ in range(RESET_TRIES):  # as collection: the object at rest before a poke
-            obj = self.objects[int(self.np_random.integers(len(self.objects)))]
-            scene_seed = int(self.np_random.integers(2**63))
-            try:
-                return scene_seed, observe(self._workcell(obj), np.random.default_rng(scene_seed), still=POKE_STILL)
-            except Discard:
-                continue
-        raise RuntimeError(f"no scene could be set up in {RESET_TRIES} draws")
 
     def _to_action(self, chosen) -> np.ndarray:  # the first point a poke policy offers
         return np.asarray(next(iter(chosen)), np.float32)
