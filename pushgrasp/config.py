@@ -54,7 +54,12 @@ def _add(p: argparse.ArgumentParser, f: dataclasses.Field, tp, dest: str, flag: 
     has_default = f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
     default = f.default if f.default is not dataclasses.MISSING else (
         f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
-    helptext = doc + (f" (default: {default})" if has_default and default not in (None, False, ()) else "")
+    shown = has_default and default is not None and default is not False and default != ()
+    if isinstance(default, tuple):
+        default_text = ("," if f.metadata.get("comma") else " ").join(map(str, default))
+    else:
+        default_text = str(default)
+    helptext = doc + (f" (default: {default_text})" if shown else "")
     helptext = helptext.replace("%", "%%")
     kw: dict = {"dest": dest, "help": helptext}
     if tp is bool:
