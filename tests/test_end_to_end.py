@@ -280,3 +280,18 @@ def test_an_unreachable_grasp_fails_its_episode_and_the_evaluation_goes_on(run_d
     r = evaluate_run(EvalConfig(checkpoint=str(run_dir), task="grasp", episodes=3, out=str(tmp_path)))
     assert r["grasp"]["random"]["trials"] == 3 and r["grasp"]["random"]["successes"] == 0
     assert "target unreachable" in (tmp_path / "episodes.csv").read_text()
+
+
+def test_training_reads_only_the_fields_it_trains_on(tmp_path, monkeypatch):
+    """The full frames of --save-images stay on disk: train-mtl asks the reader for its fields."""
+    from pushgrasp.dataset import reader
+    from pushgrasp.dataset import schema as S
+
+    for split in ("train", "test"):
+        assert collect(["--task", "grasp", "--n", "4", "--out", str(tmp_path / "d"), "--split", split,
+                        "--workers", "1", "--save-images"]) == 0
+    asked, real = [], reader._read
+    monkeypatch.setattr(reader, "_read", lambda folders, task, split, fields: asked.append(fields)
+                        or real(folders, task, split, fields))
+    train_run(TrainConfig(data=(str(tmp_path / "d"),), out=str(tmp_path / "r"), n_grasp=3, iters=1, batch=2))
+    assert asked and all(f and S.FULL_IMAGE not in f and S.PATCH in f for f in asked)
