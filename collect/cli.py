@@ -245,11 +245,14 @@ def _check_existing(cfg: CollectConfig, out: Path, fields: dict) -> None:
             p.unlink()
     beyond = [p for p in out.glob(shard_glob(cfg.task, cfg.split))
               if int(p.stem.rsplit("-", 1)[1]) * cfg.shard_size >= cfg.n]
-    if beyond:
+    if beyond and cfg.overwrite:
+        for p in beyond:
+            p.unlink()
+    elif beyond:
         last = max(int(p.stem.rsplit("-", 1)[1]) for p in beyond)
         raise ValueError(f"{out} holds {cfg.task}/{cfg.split} shards beyond --n {cfg.n} (up to shard {last}, "
                          f"episodes from {last * cfg.shard_size}); ask for at least --n "
-                         f"{(last + 1) * cfg.shard_size}, use another --out, or delete them")
+                         f"{(last + 1) * cfg.shard_size}, use another --out, or --overwrite to drop them")
 
 
 def _prepare_out(cfg: CollectConfig, fields: dict):

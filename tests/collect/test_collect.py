@@ -115,6 +115,8 @@ def test_a_larger_n_extends_to_the_same_data_as_asking_for_it_at_once(tmp_path):
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
     with pytest.raises(ValueError, match="beyond --n 4 .*at least --n 10"):
         _collect(tmp_path / "grown", "grasp", n=4)
+    assert _collect(tmp_path / "grown", "grasp", n=4, overwrite=True)["shards"] == 2
+    assert len(list((tmp_path / "grown").glob("grasp-train-*.h5"))) == 2
 
 
 def test_shards_of_another_config_are_refused_without_the_run_record(tmp_path):
