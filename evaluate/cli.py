@@ -104,8 +104,9 @@ def _evaluate(cfg: EvalConfig, net, norm: dict, device, task: str, out: Path, ba
 
 
 def _key(cfg: EvalConfig) -> str:
-    """What decides an evaluation's episodes: its configuration (but the output folder and how
-    many episodes: a longer evaluation extends a shorter one) and the checkpoint's bytes."""
+    """What decides an evaluation's episodes: its configuration (but the output folder, the
+    images drawn and how many episodes: a killed evaluation run again with more episodes keeps
+    those it finished) and the checkpoint's bytes."""
     import hashlib
 
     from pushgrasp.learn.checkpoint import checkpoint_path
