@@ -40,11 +40,10 @@ from gymnasium import spaces
 
 from pushgrasp.dataset import schema as S
 from pushgrasp.episodes.policies import GraspAction, PushAction, make
-from pushgrasp.episodes.scene import PUSH_HEIGHT, PUSH_REACH, Discard, Observation, guarded, look
-from pushgrasp.episodes.tasks import POKE_STILL
+from pushgrasp.episodes.scene import PUSH_HEIGHT, PUSH_REACH, PUSH_Z_MAX, Discard, Observation, guarded, look
+from pushgrasp.episodes.tasks import POKE_STILL, execute_push
 
 RESET_TRIES = 10  # scenes drawn before reset gives up (an object that rolls off the table, ...)
-PUSH_Z_MAX = 0.05  # m, highest push an action may ask for
 GOAL_TRIES = 10  # random pushes tried to find one that moves the object
 
 
@@ -186,7 +185,7 @@ class PushEnv(PushgraspEnv):
             self.scene_seed, start = self._scene()
             for _ in range(GOAL_TRIES):
                 try:
-                    moved = guarded(_push, self.cell, random_push(start, self.np_random)).contact
+                    moved = execute_push(self.cell, random_push(start, self.np_random)).contact
                 except Discard:
                     moved = False
                 if moved:
@@ -202,7 +201,7 @@ class PushEnv(PushgraspEnv):
 
         reason = ""
         try:
-            guarded(_push, self.cell, PushAction(action[:2], action[2:4], float(action[4])))
+            execute_push(self.cell, PushAction(action[:2], action[2:4], float(action[4])))
         except Discard as err:
             reason = str(err)
         pose = self.cell.object_pose()
@@ -210,13 +209,6 @@ class PushEnv(PushgraspEnv):
         turn = (yaw_of(pose[3:]) - yaw_of(self.goal_pose[3:]) + math.pi) % (2 * math.pi) - math.pi
         return -error, {"reason": reason, "position_error_cm": 100 * error,
                         "orientation_error_deg": abs(math.degrees(turn))}
-
-
-def _push(cell, action: PushAction):
-    from pushgrasp.envs.primitives import push
-
-    return push(cell, float(action.start[0]), float(action.start[1]), float(action.final[0]),
-                float(action.final[1]), float(action.z))
 
 
 class PokeEnv(PushgraspEnv):

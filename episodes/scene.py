@@ -122,6 +122,7 @@ def mask_points(camera: Camera, mask: np.ndarray) -> np.ndarray:
 PUSH_GAP = 0.02  # m, free space between the fingers and the object's silhouette at the start
 PUSH_LENGTH = (0.03, 0.10)  # m, how far past the silhouette's edge a push continues
 PUSH_HEIGHT = (0.003, 0.03)  # m, z_push_height: the fingers' lowest point above the table
+PUSH_Z_MAX = 0.05  # m, the highest push a model or an agent may ask for
 PUSH_TOP = 0.6  # z_push_height stays below this fraction of the object's seen height, so the
 # fingers meet the object instead of passing over a flat one
 PUSH_REACH = 0.22  # m, start and end of a push stay inside [-0.22, 0.22]^2

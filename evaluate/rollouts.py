@@ -51,6 +51,16 @@ class Progress:
                 if entry.get("key") == key:
                     self.done[entry["episode"]] = entry["rows"]
 
+    def todo(self, episodes: int, rows: list, bar, redo_below: int = 0):
+        """The episodes of ``range(episodes)`` still to run; a finished one from ``redo_below`` on
+        is not run again: its rows go into ``rows``. (Episodes drawn as images are redone.)"""
+        for i in range(episodes):
+            if i in self.done and i >= redo_below:
+                rows += self.done[i]
+                bar.update(1)
+                continue
+            yield i
+
     def add(self, i: int, rows: list[dict]) -> None:
         if self.path is not None:
             with open(self.path, "a") as f:
@@ -100,11 +110,7 @@ def eval_grasp(eps: EvalEpisodes, episodes: int, policies: dict, images: int, ba
     Episodes in ``progress`` are not run again (but those drawn as images)."""
     progress = progress or Progress(None, "")
     rows, drawn = [], []
-    for i in range(episodes):
-        if i in progress.done and i >= images:
-            rows += progress.done[i]
-            bar.update(1)
-            continue
+    for i in progress.todo(episodes, rows, bar, redo_below=images):
         first = len(rows)
         for name, policy in policies.items():
             cell, rng = eps.get(i)
@@ -183,11 +189,7 @@ def eval_push(eps: EvalEpisodes, episodes: int, policies: dict, images: int, bar
     ``progress`` are not run again (but those that may be drawn as images)."""
     progress = progress or Progress(None, "")
     rows, drawn = [], []
-    for i in range(episodes):
-        if i in progress.done and i >= images:
-            rows += progress.done[i]
-            bar.update(1)
-            continue
+    for i in progress.todo(episodes, rows, bar, redo_below=images):
         first = len(rows)
         found = push_goal(eps, i)
         if found is None:
@@ -228,11 +230,7 @@ def eval_poke(eps: EvalEpisodes, episodes: int, net, norm: dict, device, bar,
     progress = progress or Progress(None, "")
     mean, std = np.array(norm["poke"]["mean"]), np.array(norm["poke"]["std"])
     rows = []
-    for i in range(episodes):
-        if i in progress.done:
-            rows += progress.done[i]
-            bar.update(1)
-            continue
+    for i in progress.todo(episodes, rows, bar):
         first = len(rows)
         cell, rng = eps.get(i)
         try:

@@ -21,7 +21,14 @@ import numpy as np
 
 from pushgrasp.dataset import schema as S
 from pushgrasp.episodes.policies import GraspAction, PushAction
-from pushgrasp.episodes.scene import PUSH_HEIGHT, PUSH_REACH, Observation, push_window_center, samples_on_mask
+from pushgrasp.episodes.scene import (
+    PUSH_HEIGHT,
+    PUSH_REACH,
+    PUSH_Z_MAX,
+    Observation,
+    push_window_center,
+    samples_on_mask,
+)
 
 CANDIDATES = 64  # grasp points scored per choice (x 18 angles each)
 
@@ -80,9 +87,6 @@ def grasp_model(net=None, checkpoint: str | None = None, device="cpu", candidate
     chooser = GraspChooser(net, device, candidates, symmetries)
     chooser.fingerprint = fingerprint
     return chooser
-
-
-PUSH_Z_MAX = 0.05  # m, highest push the model's action is clipped to
 
 
 class PushModel:

@@ -564,9 +564,8 @@ def _prepare_run_folder(cfg: TrainConfig) -> tuple[Path, bool]:
             old = json.loads(old_path.read_text())
         except json.JSONDecodeError:
             old = {}
-        new = dataclasses.asdict(cfg)
-        diff = {k: (old.get(k), v) for k, v in new.items() if k not in NOT_RESULT_FIELDS
-                and (list(old[k]) if isinstance(old.get(k), list) else old.get(k)) != (list(v) if isinstance(v, tuple) else v)}
+        new = json.loads(json.dumps(dataclasses.asdict(cfg)))  # as config.json holds it: tuples as lists
+        diff = {k: (old.get(k), v) for k, v in new.items() if k not in NOT_RESULT_FIELDS and old.get(k) != v}
         if diff and not cfg.overwrite:
             raise ValueError(f"{out} holds a run of another configuration (old, new: {diff}); use another --out "
                              f"or --overwrite to replace it")
