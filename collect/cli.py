@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from pushgrasp import headless
+from pushgrasp.backends import run_jobs
 from pushgrasp.config import build, parser
 from pushgrasp.dataset.writer import run_record_name, shard_glob, shard_name, summary_name
 
@@ -43,7 +44,14 @@ class CollectConfig:
     split: str = "train"
     """Which objects: train, test (novel objects, for evaluation) or all; names the shards."""
     workers: int = 0
-    """Processes; 0 = one per core. Does not change the data."""
+    """Processes; 0 = one per core. With --backend ray: the CPUs of the local Ray instance
+    started when there is no --address. Does not change the data."""
+    backend: str = "local"
+    """local (processes on this machine) or ray (each shard a Ray task; the cluster extra).
+    Does not change the data."""
+    address: str | None = None
+    """With --backend ray: the cluster to join (auto, HOST:6379 or ray://HOST:10001); every node
+    must see --out and --objects at the same path."""
     seed: int = 0
     """Base seed of every episode."""
     shard_size: int = 200
@@ -72,14 +80,18 @@ class CollectConfig:
             raise ValueError(f"--shard-size must be at least 1, got {self.shard_size}")
         if self.model is not None and self.task != "grasp":
             raise ValueError(f"--model chooses grasps; it does not apply to --task {self.task}")
+        from pushgrasp.backends import check
+
+        check(self.backend, self.address)
 
     def data_fields(self, model_hash: str | None = None) -> dict:
-        """The fields that decide the data; how many, where they go, workers and overwrite do not. The
+        """The fields that decide the data; how many, where they go, where they are computed and
+        overwrite do not. The
         object set is recorded by the hash of its index, wherever its folder lies."""
         from pushgrasp.assets.index import load_objects
 
         d = dataclasses.asdict(self)
-        for k in ("n", "out", "workers", "overwrite"):  # n: a larger --n extends the same episodes
+        for k in ("n", "out", "workers", "backend", "address", "overwrite"):  # n: a larger --n extends the same episodes
             d.pop(k)
         d["objects"] = load_objects(self.objects).index_hash
         from pushgrasp.dataset.schema import FORMAT_VERSION
@@ -297,25 +309,12 @@ def _summary(cfg: CollectConfig, fields: dict, results: list[dict], done: list[d
         "discarded": dict(discarded), "shards": len(results), "shards_resumed": len(done),
         "wall_seconds": wall, "episodes_per_second": ran_episodes / wall if wall > 0 and ran_episodes else None,
         "physics_seconds": sum(r["step_seconds"] for r in ran),
-        "worker_seconds": sum(r["seconds"] for r in ran), "workers": workers,
+        "worker_seconds": sum(r["seconds"] for r in ran), "workers": workers, "backend": cfg.backend,
         "config": fields,
     }
     if summary["physics_seconds"]:
         summary["worker_time_over_physics"] = summary["worker_seconds"] / summary["physics_seconds"]
     return summary
-
-
-def _run_jobs(cfg: CollectConfig, jobs: list, workers: int, record) -> None:
-    """Run the shards of ``jobs`` in ``workers`` processes (in this one if 1), recording each."""
-    if workers == 1:
-        _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model)
-        for job in jobs:
-            record(_run_shard(job))
-    elif jobs:
-        ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg.objects, cfg.split, cfg.task, cfg.model)) as pool:
-            for r in pool.imap_unordered(_run_shard, jobs):
-                record(r)
 
 
 def run(cfg: CollectConfig) -> dict:
@@ -359,8 +358,17 @@ def _collect(cfg: CollectConfig, out: Path, fields: dict) -> dict:
             bar.set_postfix(success=f"{sum(x['successes'] for x in results) / rows:.1%}", refresh=False)
         log.debug("shard %s: %d rows in %.1f s", r["shard"], r["rows"], r["seconds"])
 
-    _run_jobs(cfg, [(cfg, i, str(out), fields) for i in todo], workers, record)
+    jobs = [(cfg, i, str(out), fields) for i in todo]
+    for r in run_jobs(_run_shard, jobs, workers, cfg.backend, cfg.address,
+                      init=_init_worker, initargs=(cfg.objects, cfg.split, cfg.task, cfg.model)):
+        record(r)
     bar.close()
+    unseen = [r["shard"] for r in results if not (out / r["shard"]).is_file()]
+    if unseen:  # written by a worker whose --out is another folder at the same path
+        raise ValueError(f"{len(unseen)} shard(s) a worker wrote are not in {out} (first: {unseen[0]}); every Ray "
+                         f"node must see --out as the same shared folder (docs/scaling.md)")
+    for p in out.glob(f".{shard_glob(cfg.task, cfg.split)}*.tmp"):
+        p.unlink()  # a worker that died mid-write left it; the shard was written again
     summary = _summary(cfg, fields, results, done, time.perf_counter() - start, workers)
     tmp = out / f".{summary_name(cfg.task, cfg.split)}.tmp"
     tmp.write_text(json.dumps(summary, indent=1))

@@ -18,7 +18,10 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from pushgrasp import headless
+from pushgrasp.backends import run_jobs, session
 from pushgrasp.config import build, parser
 from pushgrasp.evaluate.report import format_table
 
@@ -55,6 +58,14 @@ class EvalConfig:
     (default: the model policy's, 64)."""
     symmetries: bool = False
     """Score each grasp by the mean over the 8 quarter turns and mirrors of its patch."""
+    workers: int = 1
+    """Processes the episodes are spread over (one torch thread each when more than 1); with
+    --backend ray and no --address, the CPUs of the local Ray instance. Does not change the results."""
+    backend: str = "local"
+    """local (processes on this machine) or ray (each episode a Ray task; the cluster extra)."""
+    address: str | None = None
+    """With --backend ray: the cluster to join (auto, HOST:6379 or ray://HOST:10001); every node
+    must see the checkpoint and --objects at the same path."""
 
     def __post_init__(self):
         if self.task not in TASK_CHOICES:
@@ -63,6 +74,11 @@ class EvalConfig:
             raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
         if self.candidates is not None and self.candidates < 1:
             raise ValueError(f"--candidates must be >= 1, got {self.candidates}")
+        if self.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {self.workers}")
+        from pushgrasp.backends import check
+
+        check(self.backend, self.address)
         if self.split not in SPLITS:
             raise ValueError(f"--split must be one of {', '.join(SPLITS)}, got {self.split!r}")
         from pushgrasp.episodes.policies import names  # here, not at import: it loads mujoco
@@ -84,34 +100,76 @@ def _policies(cfg: EvalConfig, net, norm: dict, device, task: str) -> dict:
             "no push": make("push", "no push"), "random": make("push", "random")}
 
 
-def _evaluate(cfg: EvalConfig, net, norm: dict, device, task: str, out: Path, bar) -> tuple[dict, list]:
-    from pushgrasp.assets.index import load_objects
-    from pushgrasp.evaluate import report, rollouts
+# ------------------------------------------------------------------ episodes, on whichever worker
+_WORKER: dict = {}
 
-    objects = load_objects(cfg.objects).split(cfg.split)
-    if not objects:
-        raise ValueError(f"the object set has no {cfg.split!r} objects")
-    eps = rollouts.EvalEpisodes(objects, cfg.seed, task)
-    progress = rollouts.Progress(out / f".progress-{task}.jsonl", _key(cfg))
+
+def _prepare(cfg: EvalConfig, task: str) -> None:
+    """A worker's model, episodes and policies for ``task`` (once per process)."""
+    from pushgrasp.assets.index import load_objects
+    from pushgrasp.evaluate import rollouts
+    from pushgrasp.learn import checkpoint
+
+    if cfg.workers > 1 or cfg.backend == "ray":  # one core per worker
+        import torch
+
+        torch.set_num_threads(1)
+    net, norm = checkpoint.load(cfg.checkpoint)
+    eps = rollouts.EvalEpisodes(load_objects(cfg.objects).split(cfg.split), cfg.seed, task)
     if task == "poke":
-        return rollouts.eval_poke(eps, cfg.episodes, net, norm, device, bar, progress)
-    loop = rollouts.eval_grasp if task == "grasp" else rollouts.eval_push
-    policies = _policies(cfg, net, norm, device, task)
-    result, rows, drawn = loop(eps, cfg.episodes, policies, cfg.rollout_images, bar, progress)
-    cols = len(policies) if task == "grasp" else len(rollouts.PUSH_POLICIES)
-    report.save_grid(drawn, out / f"rollouts_{task}.png", cols=cols)
+        _WORKER["episode"] = lambda i, draw: (rollouts.poke_episode_rows(eps, i, net, norm, "cpu"), [])
+    else:
+        one = rollouts.grasp_episode if task == "grasp" else rollouts.push_episode
+        policies = _policies(cfg, net, norm, "cpu", task)
+        _WORKER["episode"] = lambda i, draw: one(eps, i, policies, draw)
+
+
+def _episode(job: tuple[int, bool]) -> tuple[int, list, list]:
+    i, draw = job
+    return (i, *_WORKER["episode"](i, draw))
+
+
+def _evaluate(cfg: EvalConfig, task: str, out: Path, bar) -> tuple[dict, list]:
+    """Run (or finish) ``task``'s episodes, spread over the backend's workers; every episode's
+    rows are recorded as it ends, and the results are summarised in episode order."""
+    from pushgrasp.evaluate import report, rollouts
+    from pushgrasp.learn import checkpoint
+
+    progress = rollouts.Progress(out / f".progress-{task}.jsonl", _key(cfg))
+    images = 0 if task == "poke" else cfg.rollout_images
+    resumed: list = []
+    todo = progress.todo(cfg.episodes, resumed, bar, redo_below=images)
+    left = set(todo)
+    by_episode = {i: rows for i, rows in progress.done.items() if i < cfg.episodes and i not in left}
+    drawn = {}
+    jobs = [(i, i < images) for i in todo]
+    for i, rows, pictures in run_jobs(_episode, jobs, min(cfg.workers, max(1, len(jobs))), cfg.backend, cfg.address,
+                                      init=_prepare, initargs=(cfg, task)):
+        progress.add(i, rows)
+        by_episode[i], drawn[i] = rows, pictures
+        bar.update(1)
+    rows = [r for i in sorted(by_episode) for r in by_episode[i]]
+    if task == "poke":
+        norm = checkpoint.load(cfg.checkpoint)[1]["poke"]
+        return rollouts.summarise_poke(rows, np.array(norm["mean"]), np.array(norm["std"])), rows
+    if task == "grasp":
+        result, cols = rollouts.summarise_grasp(rows, ["model", *cfg.baselines]), 1 + len(cfg.baselines)
+    else:
+        result, cols = rollouts.summarise_push(rows), len(rollouts.PUSH_POLICIES)
+    report.save_grid([d for i in sorted(drawn) for d in drawn[i]], out / f"rollouts_{task}.png", cols=cols)
     return result, rows
 
 
 def _key(cfg: EvalConfig) -> str:
     """What decides an evaluation's episodes: its configuration (but the output folder, the
-    images drawn and how many episodes: a killed evaluation run again with more episodes keeps
-    those it finished) and the checkpoint's bytes."""
+    images drawn, where it is computed and how many episodes: a killed evaluation run again
+    with more episodes keeps those it finished) and the checkpoint's bytes."""
     import hashlib
 
     from pushgrasp.learn.checkpoint import checkpoint_path
 
-    fields = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("out", "episodes", "rollout_images")}
+    fields = {k: v for k, v in dataclasses.asdict(cfg).items()
+              if k not in ("out", "episodes", "rollout_images", "workers", "backend", "address")}
     h = hashlib.sha256(json.dumps(fields, sort_keys=True, default=str).encode())
     h.update(checkpoint_path(cfg.checkpoint).read_bytes())
     return h.hexdigest()[:16]
@@ -147,20 +205,24 @@ def run(cfg: EvalConfig) -> dict:
     """Evaluate ``cfg.checkpoint`` on every task asked; writes the outputs, returns the results."""
     from tqdm import tqdm
 
+    from pushgrasp.assets.index import load_objects
     from pushgrasp.learn import checkpoint
 
-    net, norm = checkpoint.load(cfg.checkpoint)
+    if not load_objects(cfg.objects).split(cfg.split):
+        raise ValueError(f"the object set has no {cfg.split!r} objects")
+    net, _ = checkpoint.load(cfg.checkpoint)
     tasks = _heads(cfg, net)
     out = Path(cfg.out) if cfg.out else (Path(cfg.checkpoint) if Path(cfg.checkpoint).is_dir()
                                          else Path(cfg.checkpoint).parent) / "eval"
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
     results, rows = {}, []
-    for t in tasks:
-        with tqdm(total=cfg.episodes, desc=f"evaluate {t}", unit="ep",
-                  mininterval=0.1 if sys.stderr.isatty() else 30) as bar:
-            results[t], r = _evaluate(cfg, net, norm, "cpu", t, out, bar)
-        rows += r
+    with session(cfg.backend, cfg.workers, cfg.address):
+        for t in tasks:
+            with tqdm(total=cfg.episodes, desc=f"evaluate {t}", unit="ep",
+                      mininterval=0.1 if sys.stderr.isatty() else 30) as bar:
+                results[t], r = _evaluate(cfg, t, out, bar)
+            rows += r
     _write(out, results, rows)
     return results
 

@@ -1,7 +1,11 @@
 """Closed-loop episodes of every policy on the same seeded scenes, one loop per task.
 
     >>> eps = EvalEpisodes(objects, seed=0, task="grasp")
-    >>> results, rows = eval_grasp(eps, 100, {"model": chooser, "random": ...}, images=4)
+    >>> rows, images = grasp_episode(eps, 7, {"model": chooser, "random": ...}, draw=False)
+    >>> summarise_grasp(rows, ["model", "random"])
+
+Each episode is a function of its index alone, so episodes run in any order and on any
+worker (``evaluate.cli`` spreads them with ``pushgrasp.backends``).
 
 Every policy meets episode i's scene (same object, same pose) and draws from its own stream
 (``episodes.policies.stream``). An episode whose scene cannot be set up (the simulator or the
@@ -51,15 +55,17 @@ class Progress:
                 if entry.get("key") == key:
                     self.done[entry["episode"]] = entry["rows"]
 
-    def todo(self, episodes: int, rows: list, bar, redo_below: int = 0):
+    def todo(self, episodes: int, rows: list, bar, redo_below: int = 0) -> list[int]:
         """The episodes of ``range(episodes)`` still to run; a finished one from ``redo_below`` on
         is not run again: its rows go into ``rows``. (Episodes drawn as images are redone.)"""
+        left = []
         for i in range(episodes):
             if i in self.done and i >= redo_below:
                 rows += self.done[i]
                 bar.update(1)
-                continue
-            yield i
+            else:
+                left.append(i)
+        return left
 
     def add(self, i: int, rows: list[dict]) -> None:
         if self.path is not None:
@@ -104,30 +110,23 @@ def _grasp_row(i: int, name: str, cell, obs: Observation, policy, prng) -> dict:
             "angle_index": action.angle_index, "model_probability": action.probability}
 
 
-def eval_grasp(eps: EvalEpisodes, episodes: int, policies: dict, images: int, bar,
-               progress: Progress | None = None) -> tuple[dict, list, list]:
-    """Every grasp policy on each episode; returns (results by policy, rows, rollout images).
-    Episodes in ``progress`` are not run again (but those drawn as images)."""
-    progress = progress or Progress(None, "")
+def grasp_episode(eps: EvalEpisodes, i: int, policies: dict, draw: bool) -> tuple[list, list]:
+    """Every grasp policy on episode i; returns (rows, rollout images, drawn if ``draw``). A
+    scene that cannot be set up discards the episode for every policy (no rows)."""
     rows, drawn = [], []
-    for i in progress.todo(episodes, rows, bar, redo_below=images):
-        first = len(rows)
-        for name, policy in policies.items():
-            cell, rng = eps.get(i)
-            try:
-                obs = observe(cell, rng)
-            except Discard as err:
-                log.info("grasp episode %d discarded for every policy: %s", i, err)
-                break
-            row = _grasp_row(i, name, cell, obs, policy, stream(eps.seed_of(i), "grasp", name))
-            rows.append({"task": "grasp", "episode": i, "policy": name, "object_id": cell.obj.object_id, **row})
-            if i < images:
-                xy = np.array([row["x"], row["y"]])
-                drawn.append((f"grasp ep{i} {name}: {row['reason']}",
-                              report.draw_grasp(cell, obs.rgb, xy, row["angle_index"])))
-        progress.add(i, rows[first:])
-        bar.update(1)
-    return summarise_grasp(rows, list(policies)), rows, drawn
+    for name, policy in policies.items():
+        cell, rng = eps.get(i)
+        try:
+            obs = observe(cell, rng)
+        except Discard as err:
+            log.info("grasp episode %d discarded for every policy: %s", i, err)
+            return [], []
+        row = _grasp_row(i, name, cell, obs, policy, stream(eps.seed_of(i), "grasp", name))
+        rows.append({"task": "grasp", "episode": i, "policy": name, "object_id": cell.obj.object_id, **row})
+        if draw:
+            xy = np.array([row["x"], row["y"]])
+            drawn.append((f"grasp ep{i} {name}: {row['reason']}", report.draw_grasp(cell, obs.rgb, xy, row["angle_index"])))
+    return rows, drawn
 
 
 def summarise_grasp(rows: list[dict], names: list[str]) -> dict:
@@ -182,33 +181,30 @@ def _push_row(cell, obs: Observation, goal_pose: np.ndarray, policy, prng) -> tu
             "action": None if action is None else [round(float(v), 4) for v in action.vector()]}, action
 
 
-def eval_push(eps: EvalEpisodes, episodes: int, policies: dict, images: int, bar,
-              progress: Progress | None = None) -> tuple[dict, list, list]:
-    """Every push policy from each episode's start toward its goal; ``policies`` maps names to
-    policies, with "true action" built per episode from the goal's push. Episodes in
-    ``progress`` are not run again (but those that may be drawn as images)."""
-    progress = progress or Progress(None, "")
+def push_episode(eps: EvalEpisodes, i: int, policies: dict, draw: bool) -> tuple[list, list]:
+    """Every push policy from episode i's start toward its goal (``policies`` maps names to
+    policies; "true action" is built from the goal's push); returns (rows, rollout images,
+    drawn if ``draw``). An episode without a goal has no rows."""
+    found = push_goal(eps, i)
+    if found is None:
+        log.info("push episode %d has no contact goal in %d tries; skipped", i, GOAL_TRIES)
+        return [], []
+    obs, goal_pose, true = found
     rows, drawn = [], []
-    for i in progress.todo(episodes, rows, bar, redo_below=images):
-        first = len(rows)
-        found = push_goal(eps, i)
-        if found is None:
-            log.info("push episode %d has no contact goal in %d tries; skipped", i, GOAL_TRIES)
-            progress.add(i, [])
-            bar.update(1)
-            continue
-        obs, goal_pose, true = found
-        for name in PUSH_POLICIES:
-            policy = make("push", name, action=true) if name == "true action" else policies[name]
-            cell, rng = eps.get(i)
-            guarded(cell.reset, rng)  # the same scene, set up without error a moment ago
-            row, action = _push_row(cell, obs, goal_pose, policy, stream(eps.seed_of(i), "push", name))
-            rows.append({"task": "push", "episode": i, "policy": name, "object_id": cell.obj.object_id, **row})
-            if len(drawn) < images * len(PUSH_POLICIES):
-                drawn.append((f"push ep{i} {name}: {row['position_error_cm']:.1f} cm",
-                              report.draw_push(cell, obs.goal_rgb, action)))
-        progress.add(i, rows[first:])
-        bar.update(1)
+    for name in PUSH_POLICIES:
+        policy = make("push", name, action=true) if name == "true action" else policies[name]
+        cell, rng = eps.get(i)
+        guarded(cell.reset, rng)  # the same scene, set up without error a moment ago
+        row, action = _push_row(cell, obs, goal_pose, policy, stream(eps.seed_of(i), "push", name))
+        rows.append({"task": "push", "episode": i, "policy": name, "object_id": cell.obj.object_id, **row})
+        if draw:
+            drawn.append((f"push ep{i} {name}: {row['position_error_cm']:.1f} cm",
+                          report.draw_push(cell, obs.goal_rgb, action)))
+    return rows, drawn
+
+
+def summarise_push(rows: list[dict]) -> dict:
+    """Each push policy's position and orientation error, mean with its 95% interval."""
     result = {}
     for name in PUSH_POLICIES:
         r = [x for x in rows if x["policy"] == name]
@@ -216,38 +212,31 @@ def eval_push(eps: EvalEpisodes, episodes: int, policies: dict, images: int, bar
             result[name] = {"position_error_cm": mean_ci([x["position_error_cm"] for x in r]),
                             "orientation_error_deg": mean_ci([x["orientation_error_deg"] for x in r]),
                             "trials": len(r)}
-    return result, rows, drawn
+    return result
 
 
 # ------------------------------------------------------------------ poke
-def eval_poke(eps: EvalEpisodes, episodes: int, net, norm: dict, device, bar,
-              progress: Progress | None = None) -> tuple[dict, list]:
-    """Pokes drawn as collection draws them; the poke head's predicted response against the measured."""
+def poke_episode_rows(eps: EvalEpisodes, i: int, net, norm: dict, device) -> list[dict]:
+    """Episode i's poke, drawn as collection draws it, and the poke head's predicted response
+    against the measured one; no rows without contact (no response is measured; training
+    leaves these out too) or when the scene fails."""
     import torch
 
     from pushgrasp.learn.model import to_tensor
 
-    progress = progress or Progress(None, "")
+    cell, rng = eps.get(i)
+    try:
+        row = poke_episode(cell, rng)
+    except Discard:
+        return []
+    if not row[S.CONTACT]:
+        return []
     mean, std = np.array(norm["poke"]["mean"]), np.array(norm["poke"]["std"])
-    rows = []
-    for i in progress.todo(episodes, rows, bar):
-        first = len(rows)
-        cell, rng = eps.get(i)
-        try:
-            row = poke_episode(cell, rng)
-        except Discard:
-            progress.add(i, [])
-            bar.update(1)
-            continue
-        if row[S.CONTACT]:  # no response is measured without contact; training leaves these out too
-            with torch.no_grad():
-                pred = net.poke(to_tensor(row[S.IMAGE][None], device)).cpu().numpy()[0] * std + mean
-            rows.append({"task": "poke", "episode": i, "policy": "model", "object_id": cell.obj.object_id,
-                         "slope": float(row[S.RESPONSE][0]), "intercept": float(row[S.RESPONSE][1]),
-                         "pred_slope": float(pred[0]), "pred_intercept": float(pred[1])})
-        progress.add(i, rows[first:])
-        bar.update(1)
-    return summarise_poke(rows, mean, std), rows
+    with torch.no_grad():
+        pred = net.poke(to_tensor(row[S.IMAGE][None], device)).cpu().numpy()[0] * std + mean
+    return [{"task": "poke", "episode": i, "policy": "model", "object_id": cell.obj.object_id,
+             "slope": float(row[S.RESPONSE][0]), "intercept": float(row[S.RESPONSE][1]),
+             "pred_slope": float(pred[0]), "pred_intercept": float(pred[1])}]
 
 
 def summarise_poke(rows: list[dict], mean: np.ndarray, std: np.ndarray) -> dict:

@@ -31,6 +31,7 @@ import sys
 from pathlib import Path
 
 from pushgrasp import headless
+from pushgrasp.backends import job_resources, run_jobs, session
 from pushgrasp.config import build, parser
 
 log = logging.getLogger(__name__)
@@ -189,6 +190,15 @@ class Sweep:
     """CPU threads for torch; 0 = torch's default."""
     device: str = "auto"
     """'cpu', 'cuda' or 'auto'."""
+    workers: int = 1
+    """Runs trained at once (local processes; with --backend ray and no --address, the CPUs of
+    the local Ray instance). Does not change any run's result."""
+    backend: str = "local"
+    """local, or ray: each run a Ray task, one per GPU where the cluster has GPUs (else per
+    --threads CPUs); the cluster extra."""
+    address: str | None = None
+    """With --backend ray: the cluster to join (auto, HOST:6379 or ray://HOST:10001); every node
+    must see --data and --out at the same path."""
 
     def __post_init__(self):
         if "all" in self.figures:
@@ -202,6 +212,11 @@ class Sweep:
             raise ValueError(f"unknown figure(s) {bad}; choose from {', '.join(FIGURES)} or all")
         if self.folds is not None and self.folds < 1:
             raise ValueError(f"--folds must be >= 1, got {self.folds}")
+        if self.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {self.workers}")
+        from pushgrasp.backends import check
+
+        check(self.backend, self.address)
 
     @property
     def n_folds(self) -> int:
@@ -263,13 +278,25 @@ def _done(run_dir: Path) -> dict | None:
     return json.loads(f.read_text()) if f.is_file() else None
 
 
+def _train(job: tuple[str, object, str]) -> str:
+    """One run of the sweep, on whichever worker: ``train-mtl``'s own ``run``, which resumes a
+    run folder a killed worker left (state.pt)."""
+    from pushgrasp.learn.train import run
+
+    key, cfg, version = job
+    run_dir = Path(cfg.out)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "key.json").write_text(json.dumps({"key": key, "code_version": version}))
+    run(cfg)
+    return key
+
+
 def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
     """Train every run of the sweep that has not finished (at most ``stop_after`` of them),
     then write runs.csv, summary.json and the figures from every finished run."""
     from tqdm import tqdm
 
     from pushgrasp.dataset.reader import cached
-    from pushgrasp.learn.train import run
 
     rows = plan(sweep)
     todo = {}
@@ -285,19 +312,16 @@ def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
     unique = len({key for _, _, key, _ in rows})
     print(f"reproduce: {len(rows)} points x folds on {unique} runs; {unique - len(todo)} already done, "
           f"{len(todo)} to train -> {out}", file=sys.stderr)
-    trained = 0
-    with cached():
+    jobs = [(key, cfg, version) for key, cfg in todo.items()][:stop_after]
+    bar = tqdm(total=len(jobs), desc="reproduce", unit="run", mininterval=0 if sys.stderr.isatty() else 60)
+    with cached(), session(sweep.backend, sweep.workers, sweep.address):
         check_sizes(rows)
-        bar = tqdm(list(todo.items()), desc="reproduce", unit="run", mininterval=0 if sys.stderr.isatty() else 60)
-        for key, cfg in bar:
-            if stop_after is not None and trained >= stop_after:
-                break
-            bar.set_postfix_str(f"{cfg.n_grasp}/{cfg.n_push}/{cfg.n_poke} fold {cfg.fold}")
-            run_dir = Path(cfg.out)
-            run_dir.mkdir(parents=True, exist_ok=True)
-            (run_dir / "key.json").write_text(json.dumps({"key": key, "code_version": version}))
-            run(cfg)
-            trained += 1
+        workers = min(sweep.workers, max(1, len(jobs)))
+        resources = job_resources(sweep.backend, sweep.device, sweep.threads)
+        for key in run_jobs(_train, jobs, workers, sweep.backend, sweep.address, resources=resources):
+            bar.set_postfix_str(f"{key} done")
+            bar.update(1)
+    bar.close()
     return write_results(sweep, rows)
 
 

@@ -93,7 +93,7 @@ def test_the_readmes_random_agent_runs(capsys):
     assert len(lines) == 10 and all(line.split()[2] in ("0.0", "1.0") for line in lines)
 
 
-LAYERS = {  # what each layer may import of pushgrasp (besides the root's config and headless)
+LAYERS = {  # what each layer may import of pushgrasp (besides the root's config, backends and headless)
     "assets": {"assets"},
     "envs": {"assets", "envs"},
     "dataset": {"dataset"},
@@ -117,5 +117,16 @@ def test_each_layer_imports_only_what_lies_above_it(layer):
                 [node.module] if isinstance(node, ast.ImportFrom) and node.module else []
             for name in names:
                 parts = name.split(".")
-                if parts[0] == "pushgrasp" and len(parts) > 1 and parts[1] not in ("config",):
+                if parts[0] == "pushgrasp" and len(parts) > 1 and parts[1] not in ("config", "backends"):
                     assert parts[1] in LAYERS[layer], f"{path.name} imports {name}"
+
+
+def test_ray_backend_without_ray_installed_is_named(monkeypatch):
+    import sys
+
+    from pushgrasp.backends import check
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # as on the core install, without the cluster extra
+    with pytest.raises(ValueError, match=r"pip install 'pushgrasp\[cluster\]'"):
+        check("ray", None)
+    check("local", None)

@@ -216,3 +216,27 @@ def torch_equal(x, y) -> bool:
     import torch
 
     return torch.equal(x, y)
+
+
+def test_a_sweep_on_ray_trains_the_same_runs_as_locally(data, tmp_path):
+    """Fig. 5's smoke runs as Ray tasks on a local instance of 2 CPUs, one torch thread each
+    as locally: the same weights, to the bit, and the same table (but the seconds each took,
+    and the push ceiling's last digits, which numpy's BLAS computes with however many threads
+    the worker has)."""
+    from safetensors.torch import load_file
+
+    pytest.importorskip("ray")
+    tables = {}
+    for backend in ("local", "ray"):
+        sweep = R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path / backend), preset="smoke",
+                        threads=1, device="cpu", backend=backend, workers=2)
+        tables[backend] = [{k: v for k, v in row.items() if k not in ("code_version", "seconds")}
+                           for row in R.execute(sweep)]
+    assert len(tables["local"]) == len(R.plan(sweep)) > 0
+    for x, y in zip(tables["local"], tables["ray"], strict=True):
+        assert x.keys() == y.keys()
+        for k in x:
+            assert x[k] == (pytest.approx(y[k], rel=1e-9, nan_ok=True) if isinstance(y[k], float) else y[k]), k
+    for run in (tmp_path / "local" / "runs").iterdir():
+        a, b = (load_file(str(tmp_path / where / "runs" / run.name / "model.safetensors")) for where in ("local", "ray"))
+        assert a.keys() == b.keys() and all(torch_equal(a[k], b[k]) for k in a)
