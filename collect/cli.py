@@ -309,6 +309,7 @@ def _summary(cfg: CollectConfig, fields: dict, results: list[dict], done: list[d
         "discarded": dict(discarded), "shards": len(results), "shards_resumed": len(done),
         "wall_seconds": wall, "episodes_per_second": ran_episodes / wall if wall > 0 and ran_episodes else None,
         "physics_seconds": sum(r["step_seconds"] for r in ran),
+        "physics_steps_per_episode": sum(r["physics_steps"] for r in ran) / ran_episodes if ran_episodes else None,
         "worker_seconds": sum(r["seconds"] for r in ran), "workers": workers, "backend": cfg.backend,
         "config": fields,
     }

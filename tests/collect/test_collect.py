@@ -45,6 +45,9 @@ def test_small_run_fields(tmp_path, task):
         assert d[S.FORCE].shape[1] == 50
         assert (d[S.FORCE] >= 0).all()
     assert json.loads((tmp_path / f"summary-{task}-train.json").read_text())["written"] == n
+    with h5py.File(next(tmp_path.glob(f"{task}-train-*.h5"))) as f:
+        shard = json.loads(f.attrs["stats"])
+    assert shard["physics_steps"] > 0 and summary["physics_steps_per_episode"] > 0
 
 
 def test_same_data_whatever_the_workers(tmp_path):
