@@ -60,6 +60,10 @@ class CollectConfig:
     """Also store the full overhead frames (256x256) of every episode."""
     overwrite: bool = False
     """Replace what DIR holds for this task and split if it was made with another config."""
+    schedule: str = "long"
+    """Grasp only: how long each phase of a grasp runs: long (every grasp the whole lift and
+    hold, as every dataset so far) or short (fewer physics steps; see docs/benchmarks.md for
+    how often its labels differ from long's)."""
     model: str | None = None
     """Grasp only: a train-mtl run (or checkpoint) whose grasp head picks each grasp, the best of
     its candidate points x 18 angles, instead of a random one. A second stage of data, in
@@ -78,6 +82,12 @@ class CollectConfig:
             raise ValueError(f"--workers must be >= 0 (0 = one per core), got {self.workers}")
         if self.shard_size < 1:
             raise ValueError(f"--shard-size must be at least 1, got {self.shard_size}")
+        from pushgrasp.envs.primitives import SCHEDULES
+
+        if self.schedule not in SCHEDULES:
+            raise ValueError(f"--schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
+        if self.schedule != "long" and self.task != "grasp":
+            raise ValueError(f"--schedule times grasps; it does not apply to --task {self.task}")
         if self.model is not None and self.task != "grasp":
             raise ValueError(f"--model chooses grasps; it does not apply to --task {self.task}")
         from pushgrasp.backends import check
@@ -97,6 +107,8 @@ class CollectConfig:
         from pushgrasp.dataset.schema import FORMAT_VERSION
 
         d["format_version"] = FORMAT_VERSION  # shards of another version are never resumed into
+        if self.schedule == "long":  # recorded only when not the schedule of every earlier
+            d.pop("schedule")  # dataset, so that their folders still resume
         if self.model is not None:  # the weights decide the data, wherever the file lies
             d["model"] = model_hash
         return d
@@ -106,7 +118,8 @@ class CollectConfig:
 _WORKER: dict = {}
 
 
-def _init_worker(objects_root: str | None, split: str, task: str, model: str | None = None) -> None:
+def _init_worker(objects_root: str | None, split: str, task: str, model: str | None = None,
+                 schedule: str = "long") -> None:
     from pushgrasp.assets.index import load_objects
     from pushgrasp.envs.workcell import Workcell, WorkcellCache
 
@@ -116,6 +129,9 @@ def _init_worker(objects_root: str | None, split: str, task: str, model: str | N
     _WORKER["cells"] = WorkcellCache()
     _WORKER["identity"] = Workcell(None).identity()  # the scene without an object: the same for every shard
     _WORKER["policy"] = _policy(task, model)
+    from pushgrasp.envs.primitives import SCHEDULES
+
+    _WORKER["episode_args"] = {"schedule": SCHEDULES[schedule]} if task == "grasp" else {}
 
 
 def _policy(task: str, model: str | None):
@@ -154,7 +170,7 @@ def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
         cell = _cell(obj)
         s0, n0 = cell.step_seconds, cell.n_steps
         try:
-            row = EPISODES[cfg.task](cell, rng, _WORKER["policy"], cfg.save_images)
+            row = EPISODES[cfg.task](cell, rng, _WORKER["policy"], cfg.save_images, **_WORKER["episode_args"])
         except Discard as err:
             discarded[str(err)] += 1
             continue
@@ -361,7 +377,7 @@ def _collect(cfg: CollectConfig, out: Path, fields: dict) -> dict:
 
     jobs = [(cfg, i, str(out), fields) for i in todo]
     for r in run_jobs(_run_shard, jobs, workers, cfg.backend, cfg.address,
-                      init=_init_worker, initargs=(cfg.objects, cfg.split, cfg.task, cfg.model)):
+                      init=_init_worker, initargs=(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule)):
         record(r)
     bar.close()
     unseen = [r["shard"] for r in results if not (out / r["shard"]).is_file()]

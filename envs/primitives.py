@@ -80,7 +80,7 @@ def yaw_of(quat: np.ndarray) -> float:
 
 
 def _descend_to(cell: Workcell, x: float, y: float, z: float, yaw: float, duration: float,
-                site: str = "tcp", straight: bool = False) -> np.ndarray:
+                site: str = "tcp", straight: bool = False, catch_up: float = 0.06) -> np.ndarray:
     """Place the arm above (x, y) at APPROACH_Z and move ``site`` down to z: between the two
     end postures in joint space, or on a vertical line in the table frame when ``straight``
     (the gripper then sweeps only the column above its footprint)."""
@@ -94,24 +94,90 @@ def _descend_to(cell: Workcell, x: float, y: float, z: float, yaw: float, durati
     else:
         path = np.array([q_top, cell.solve_ik([x, y, z], yaw, seed=q_top, site=site, flip=flip)])
     cell.follow(path, duration)
-    cell.run(0.06)  # let the servos catch up with the last target (~1 mm)
+    cell.run(catch_up)  # let the servos catch up with the last target (~1 mm)
     return path[-1]
 
 
-def grasp(cell: Workcell, x: float, y: float, theta: float) -> GraspOutcome:
+@dataclasses.dataclass(frozen=True)
+class GraspSchedule:
+    """How long each phase of a grasp runs, s, and whether it may end early."""
+
+    settle: float = 0.2
+    """The object dropped at reset comes to rest (at most this long when ``early``)."""
+    descend: float = 0.35
+    """From above the object down to the grasp height."""
+    catch_up: float = 0.06
+    """The servos catch up with the last target (~1 mm)."""
+    close: float = 0.25
+    """The fingers close (at most this long when ``early``)."""
+    lift: float = 0.3
+    """Up to LIFT_Z."""
+    hold: float = 0.1
+    """Held at LIFT_Z before the object's rise is read."""
+    early: bool = False
+    """End each phase when it has done its work: the settle when the object is at rest, the
+    close when the fingers stop, and the grasp itself when the fingers met on closing
+    (nothing lies between them, so nothing can be lifted: "closed on nothing")."""
+
+    def settle_phases(self) -> tuple[float, float]:
+        """(s the object is left after the drop, s more at most until it is at rest)."""
+        return (2 * EARLY_CHUNK, self.settle - 2 * EARLY_CHUNK) if self.early else (self.settle, 0.0)
+
+
+SCHEDULES = {
+    # every grasp dataset so far: each grasp the whole lift and hold
+    "long": GraspSchedule(),
+    # the object's settle cut to what it needs, the close ended when the fingers stop, and a
+    # grasp whose fingers met ended before the lift; the descent, lift and hold kept: shorter
+    # ones changed more labels (docs/benchmarks.md, "Grasp schedule"; chosen on seed 100)
+    "short": GraspSchedule(settle=0.06, early=True),
+}
+EARLY_CHUNK = 0.01  # s, how often an early-ending phase checks whether it is done
+FINGERS_STILL = 0.01  # m/s, finger speed below which the close is done
+
+
+def _close(cell: Workcell, schedule: GraspSchedule) -> None:
+    """Close the fingers with the gripper's force limit: the whole ``close`` time, or (early)
+    until both fingers have stopped, on the object or on each other."""
+    if not schedule.early:
+        cell.gripper(cell.finger_closed, duration=schedule.close)
+        return
+    cell.gripper(cell.finger_closed, duration=0.0)
+    dofs = cell.model.jnt_dofadr[cell.model.actuator_trnid[cell.finger_act, 0]]
+    waited = 0.0
+    while waited < schedule.close - 1e-9:
+        cell.run(EARLY_CHUNK)
+        waited += EARLY_CHUNK
+        if waited >= 2 * EARLY_CHUNK and np.abs(cell.data.qvel[dofs]).max() < FINGERS_STILL:
+            return
+
+
+def grasp(cell: Workcell, x: float, y: float, theta: float,
+          schedule: GraspSchedule = SCHEDULES["long"]) -> GraspOutcome:
     """Grasp at table point (x, y) m with the fingers closing along angle ``theta`` rad.
 
     Descend with the gripper open, close with the gripper's force limit, lift to LIFT_Z.
     Success: the object rose at least LIFT_SUCCESS and sits between the pads (they did not
-    meet). The arm goes home afterwards and the object falls back.
+    meet). The arm goes home afterwards and the object falls back. ``schedule``: how long
+    each phase runs (``SCHEDULES``).
     """
     z0 = cell.object_pose()[2]
     cell.gripper(cell.finger_open, duration=0.0)
-    q = _descend_to(cell, x, y, GRASP_TIP_Z + TCP_TO_TIP, theta, duration=0.35)
-    cell.gripper(cell.finger_closed, duration=0.25)
-    path = np.array([q, cell.solve_ik([x, y, LIFT_Z], theta, seed=q)])
-    cell.follow(path, 0.3)
-    cell.run(0.1)
+    q = _descend_to(cell, x, y, GRASP_TIP_Z + TCP_TO_TIP, theta, duration=schedule.descend,
+                    catch_up=schedule.catch_up)
+    _close(cell, schedule)
+    if schedule.early and cell.finger_opening() < CLOSED_FULLY:  # nothing between the pads
+        outcome = _grasp_outcome(cell, z0)
+    else:
+        path = np.array([q, cell.solve_ik([x, y, LIFT_Z], theta, seed=q)])
+        cell.follow(path, schedule.lift)
+        cell.run(schedule.hold)
+        outcome = _grasp_outcome(cell, z0)
+    cell.set_arm(HOME_Q, open_gripper=True)
+    return outcome
+
+
+def _grasp_outcome(cell: Workcell, z0: float) -> GraspOutcome:
     lift = float(cell.object_pose()[2] - z0)
     opening = cell.finger_opening()
     touch = cell.touch()
@@ -121,10 +187,8 @@ def grasp(cell: Workcell, x: float, y: float, theta: float) -> GraspOutcome:
         reason = "held"
     else:
         reason = "not lifted"
-    outcome = GraspOutcome(success=reason == "held", reason=reason, lift=lift, opening=opening,
-                           pad_force=(touch["pad_l"], touch["pad_r"]))
-    cell.set_arm(HOME_Q, open_gripper=True)
-    return outcome
+    return GraspOutcome(success=reason == "held", reason=reason, lift=lift, opening=opening,
+                        pad_force=(touch["pad_l"], touch["pad_r"]))
 
 
 def push(cell: Workcell, x_start: float, y_start: float, x_final: float, y_final: float,

@@ -51,10 +51,10 @@ def object_mask(height: np.ndarray) -> np.ndarray:
     return height > MASK_HEIGHT
 
 
-def guarded(fn, *args):
-    """``fn(*args)``, with a diverged simulation or an unreachable target raised as Discard."""
+def guarded(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)``, with a diverged simulation or an unreachable target raised as Discard."""
     try:
-        return fn(*args)
+        return fn(*args, **kwargs)
     except PhysicsError as err:
         raise Discard(f"diverged: {str(err).split(' at ')[0]}") from None
     except IKError:
@@ -69,10 +69,10 @@ def check_on_table(cell: Workcell) -> None:
         raise Discard("object left the table")
 
 
-def observe(cell: Workcell, rng: np.random.Generator, still: float = 0.0) -> Observation:
-    """Reset the scene from ``rng`` (and wait up to ``still`` s for the object to come to
-    rest), then look: the overhead frame."""
-    guarded(cell.reset, rng)
+def observe(cell: Workcell, rng: np.random.Generator, still: float = 0.0, settle: float = 0.2) -> Observation:
+    """Reset the scene from ``rng``, the object left ``settle`` s after the drop (and up to
+    ``still`` s more until it is at rest), then look: the overhead frame."""
+    guarded(cell.reset, rng, settle=settle)
     if still:
         guarded(cell.settle, still)
     check_on_table(cell)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from pushgrasp.dataset import schema as S
-from pushgrasp.envs.primitives import grasp, poke, poke_pose, push
+from pushgrasp.envs.primitives import SCHEDULES, GraspSchedule, grasp, poke, poke_pose, push
 from pushgrasp.envs.workcell import Workcell
 from pushgrasp.episodes.policies import GraspAction, PushAction
 from pushgrasp.episodes.scene import (
@@ -39,9 +39,9 @@ def grasp_angle(angle_index: int) -> float:
     return float(np.deg2rad(S.ANGLE_STEP_DEG * angle_index))
 
 
-def execute_grasp(cell: Workcell, action: GraspAction):
+def execute_grasp(cell: Workcell, action: GraspAction, schedule: GraspSchedule = SCHEDULES["long"]):
     """Run the grasp; a diverged simulation or an unreachable grasp raises Discard."""
-    return guarded(grasp, cell, float(action.xy[0]), float(action.xy[1]), grasp_angle(action.angle_index))
+    return guarded(grasp, cell, float(action.xy[0]), float(action.xy[1]), grasp_angle(action.angle_index), schedule)
 
 
 def execute_push(cell: Workcell, action: PushAction):
@@ -50,13 +50,16 @@ def execute_push(cell: Workcell, action: PushAction):
                    float(action.final[1]), float(action.z))
 
 
-def grasp_episode(cell: Workcell, rng: np.random.Generator, policy, save_images: bool = False) -> dict:
-    """Drop the object, let ``policy`` choose a grasp from the overhead frame, grasp."""
-    obs = observe(cell, rng)
+def grasp_episode(cell: Workcell, rng: np.random.Generator, policy, save_images: bool = False,
+                  schedule: GraspSchedule = SCHEDULES["long"]) -> dict:
+    """Drop the object, let ``policy`` choose a grasp from the overhead frame, grasp, each
+    phase as long as ``schedule`` says."""
+    settle, still = schedule.settle_phases()
+    obs = observe(cell, rng, still=still, settle=settle)
     pose = cell.object_pose()
     action = policy(obs, rng)
     uv = action.pixel if action.pixel is not None else obs.camera.table_to_pixel(np.asarray(action.xy)[None])[0]
-    outcome = execute_grasp(cell, action)
+    outcome = execute_grasp(cell, action, schedule)
     check_on_table(cell)
     row = _common(cell, pose) | {
         S.PATCH: obs.camera.crop(obs.rgb, action.xy, S.PATCH_SIZE, S.IMAGE_SIZE),

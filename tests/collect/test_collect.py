@@ -313,3 +313,14 @@ def test_a_push_shard_without_a_field_training_needs_is_named(tmp_path):
         del f[S.WINDOW_CENTER]
     with pytest.raises(DatasetError, match="lacks the field 'window_center'"):
         load_task([tmp_path], "push", "train")
+
+
+def test_the_short_grasp_schedule_takes_fewer_steps_and_is_recorded(tmp_path):
+    long = _collect(tmp_path / "long", "grasp", n=6)
+    short = _collect(tmp_path / "short", "grasp", n=6, schedule="short")
+    assert short["physics_steps_per_episode"] < long["physics_steps_per_episode"]
+    assert "schedule" not in long["config"] and short["config"]["schedule"] == "short"
+    with pytest.raises(ValueError, match="another config"):  # the same folder, another schedule
+        _collect(tmp_path / "long", "grasp", n=6, schedule="short")
+    with pytest.raises(ValueError, match="does not apply to --task push"):
+        CollectConfig(task="push", n=2, schedule="short")

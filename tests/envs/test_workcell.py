@@ -2,7 +2,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from pushgrasp.envs.primitives import GRASP_TIP_Z, grasp, push
+from pushgrasp.envs.primitives import GRASP_TIP_Z, SCHEDULES, grasp, push
 from pushgrasp.envs.workcell import TCP_TO_TIP, IKError, Workcell
 
 CORNERS = [(-0.2, -0.2), (-0.2, 0.2), (0.2, -0.2), (0.2, 0.2), (0.0, 0.0)]
@@ -63,6 +63,26 @@ def test_grasp_on_empty_space_fails(box):
     out = grasp(cell, -0.05, 0.05, 0.3)
     assert not out.success
     assert out.reason == "closed on nothing"
+
+
+@pytest.mark.parametrize("deg", [0, 90])
+def test_the_short_schedule_lifts_the_box_and_ends_an_empty_grasp_before_the_lift(box, deg):
+    cell = Workcell(box)
+    steps = {}
+    for name in ("long", "short"):
+        cell.reset(np.random.default_rng(0), pose=(0.05, 0.05, 0.0))
+        n0 = cell.n_steps
+        held = grasp(cell, 0.05, 0.05, np.deg2rad(deg), SCHEDULES[name])
+        assert held.reason == "held" and held.opening == pytest.approx(0.04 if deg == 0 else 0.06, abs=0.004)
+        cell.reset(np.random.default_rng(0), pose=(0.15, -0.15, 0.0))
+        n1 = cell.n_steps
+        empty = grasp(cell, -0.05, 0.05, 0.3, SCHEDULES[name])
+        assert empty.reason == "closed on nothing"
+        steps[name] = (n1 - n0, cell.n_steps - n1)
+    long = SCHEDULES["long"]
+    lift_and_hold = cell.ticks(long.lift) + cell.ticks(long.hold)
+    assert steps["short"][0] <= steps["long"][0]  # the close may end sooner; the lift and hold are as long
+    assert steps["short"][1] <= steps["long"][1] - lift_and_hold  # no lift when the fingers met
 
 
 def test_touch_reads_squeeze_force(box):

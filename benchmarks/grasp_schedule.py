@@ -1,0 +1,104 @@
+"""The short grasp schedule against the long one on the same seeded grasps: physics steps per
+episode and label agreement.
+
+    $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 2000 --seed 200
+    $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 1000 --seed 100 --set hold=0.04
+
+Each episode is drawn as `collect --task grasp` draws it (object, pose and the random grasp
+from episode_seed(seed, "grasp", i), training objects) and run with the long schedule; then
+the same scene is set up again from the same seed with the short schedule's settle, and
+the same grasp (table point and angle) is run with the short schedule. A label agrees when
+both say success or both say failure. ``--set KEY=VALUE`` changes a field of the short
+schedule (choose on one --seed, report on another). Prints steps per episode, agreement
+with its Wilson interval, the disagreements by reason, and the wall time per episode.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import dataclasses
+import math
+import sys
+import time
+
+import numpy as np
+
+
+def wilson(k: int, n: int) -> tuple[float, float]:
+    if n == 0:
+        return (float("nan"), float("nan"))
+    z, p = 1.96, k / n
+    mid, half = p + z * z / (2 * n), z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return ((mid - half) / (1 + z * z / n), (mid + half) / (1 + z * z / n))
+
+
+def main() -> None:
+    from pushgrasp import headless
+
+    headless()
+    from tqdm import tqdm
+
+    from pushgrasp.assets.index import load_objects
+    from pushgrasp.envs.primitives import SCHEDULES
+    from pushgrasp.envs.workcell import WorkcellCache
+    from pushgrasp.episodes.policies import make
+    from pushgrasp.episodes.scene import Discard, observe
+    from pushgrasp.episodes.tasks import episode_seed, execute_grasp
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=200)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    a = p.parse_args()
+    long = SCHEDULES["long"]
+    short = SCHEDULES["short"]
+    for kv in a.set:
+        key, value = kv.split("=", 1)
+        kind = type(getattr(short, key))
+        short = dataclasses.replace(short, **{key: (value == "True") if kind is bool else kind(value)})
+    objects = load_objects(None).split("train")
+    cells = WorkcellCache()
+    policy = make("grasp", "random")
+    steps = {"long": [], "short": []}
+    seconds = {"long": 0.0, "short": 0.0}
+    agree, pairs = 0, collections.Counter()
+    for i in tqdm(range(a.episodes), mininterval=10, file=sys.stderr):
+        outcomes = {}
+        action = None
+        for name, schedule in (("long", long), ("short", short)):
+            rng = np.random.default_rng(episode_seed(a.seed, "grasp", i))
+            cell = cells.get(objects[int(rng.integers(len(objects)))])
+            n0, t0 = cell.n_steps, time.perf_counter()
+            try:
+                settle, still = schedule.settle_phases()
+                obs = observe(cell, rng, still=still, settle=settle)
+                if action is None:
+                    action = policy(obs, rng)
+                outcomes[name] = execute_grasp(cell, action, schedule)
+            except Discard:
+                break
+            finally:
+                seconds[name] += time.perf_counter() - t0
+            steps[name].append(cell.n_steps - n0)
+        if len(outcomes) < 2:
+            continue
+        lo, sh = outcomes["long"], outcomes["short"]
+        agree += lo.success == sh.success
+        pairs[(lo.reason, sh.reason)] += 1
+    n = sum(pairs.values())
+    lo_ci, hi_ci = wilson(agree, n)
+    print(f"short schedule: {short}")
+    print(f"{n} grasps (seed {a.seed}), both schedules run")
+    for name in ("long", "short"):
+        print(f"  {name:5s}: {np.mean(steps[name]):.0f} physics steps per episode (scene and grasp), "
+              f"{1000 * seconds[name] / max(1, len(steps[name])):.1f} ms per episode")
+    print(f"  labels agree on {agree} of {n}: {agree / n:.2%} [{lo_ci:.2%}, {hi_ci:.2%}]")
+    succ = {k: sum(v for (x, y), v in pairs.items() if (x if k == 'long' else y) == 'held') / n for k in ('long', 'short')}
+    print(f"  success rate: long {succ['long']:.1%}, short {succ['short']:.1%}")
+    for (x, y), v in sorted(pairs.items(), key=lambda kv: -kv[1]):
+        print(f"    long {x:18s} short {y:18s} {v}")
+
+
+if __name__ == "__main__":
+    main()
