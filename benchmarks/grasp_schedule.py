@@ -18,19 +18,10 @@ from __future__ import annotations
 import argparse
 import collections
 import dataclasses
-import math
 import sys
 import time
 
 import numpy as np
-
-
-def wilson(k: int, n: int) -> tuple[float, float]:
-    if n == 0:
-        return (float("nan"), float("nan"))
-    z, p = 1.96, k / n
-    mid, half = p + z * z / (2 * n), z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return ((mid - half) / (1 + z * z / n), (mid + half) / (1 + z * z / n))
 
 
 def main() -> None:
@@ -45,6 +36,7 @@ def main() -> None:
     from pushgrasp.episodes.policies import make
     from pushgrasp.episodes.scene import Discard, observe
     from pushgrasp.episodes.tasks import episode_seed, execute_grasp
+    from pushgrasp.evaluate.stats import wilson
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--episodes", type=int, default=1000)

@@ -137,10 +137,7 @@ def _evaluate(cfg: EvalConfig, task: str, out: Path, bar) -> tuple[dict, list]:
 
     progress = rollouts.Progress(out / f".progress-{task}.jsonl", _key(cfg))
     images = 0 if task == "poke" else cfg.rollout_images
-    resumed: list = []
-    todo = progress.todo(cfg.episodes, resumed, bar, redo_below=images)
-    left = set(todo)
-    by_episode = {i: rows for i, rows in progress.done.items() if i < cfg.episodes and i not in left}
+    todo, by_episode = progress.todo(cfg.episodes, bar, redo_below=images)
     drawn = {}
     jobs = [(i, i < images) for i in todo]
     for i, rows, pictures in run_jobs(_episode, jobs, min(cfg.workers, max(1, len(jobs))), cfg.backend, cfg.address,

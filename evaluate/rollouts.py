@@ -55,17 +55,17 @@ class Progress:
                 if entry.get("key") == key:
                     self.done[entry["episode"]] = entry["rows"]
 
-    def todo(self, episodes: int, rows: list, bar, redo_below: int = 0) -> list[int]:
-        """The episodes of ``range(episodes)`` still to run; a finished one from ``redo_below`` on
-        is not run again: its rows go into ``rows``. (Episodes drawn as images are redone.)"""
-        left = []
+    def todo(self, episodes: int, bar, redo_below: int = 0) -> tuple[list[int], dict[int, list]]:
+        """(the episodes of ``range(episodes)`` still to run, the rows of those finished). A
+        finished one from ``redo_below`` on is not run again (episodes drawn as images are)."""
+        left, finished = [], {}
         for i in range(episodes):
             if i in self.done and i >= redo_below:
-                rows += self.done[i]
+                finished[i] = self.done[i]
                 bar.update(1)
             else:
                 left.append(i)
-        return left
+        return left, finished
 
     def add(self, i: int, rows: list[dict]) -> None:
         if self.path is not None:
