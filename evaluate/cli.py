@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from pushgrasp import headless
-from pushgrasp.backends import run_jobs, session
+from pushgrasp.backends import connection, run_jobs
 from pushgrasp.config import build, parser
 from pushgrasp.evaluate.report import format_table
 
@@ -214,7 +214,7 @@ def run(cfg: EvalConfig) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
     results, rows = {}, []
-    with session(cfg.backend, cfg.workers, cfg.address):
+    with connection(cfg.backend, cfg.workers, cfg.address):
         for t in tasks:
             with tqdm(total=cfg.episodes, desc=f"evaluate {t}", unit="ep",
                       mininterval=0.1 if sys.stderr.isatty() else 30) as bar:

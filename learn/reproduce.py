@@ -31,7 +31,7 @@ import sys
 from pathlib import Path
 
 from pushgrasp import headless
-from pushgrasp.backends import job_resources, run_jobs, session
+from pushgrasp.backends import connection, job_resources, run_jobs
 from pushgrasp.config import build, parser
 
 log = logging.getLogger(__name__)
@@ -314,7 +314,7 @@ def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
           f"{len(todo)} to train -> {out}", file=sys.stderr)
     jobs = [(key, cfg, version) for key, cfg in todo.items()][:stop_after]
     bar = tqdm(total=len(jobs), desc="reproduce", unit="run", mininterval=0 if sys.stderr.isatty() else 60)
-    with cached(), session(sweep.backend, sweep.workers, sweep.address):
+    with cached(), connection(sweep.backend, sweep.workers, sweep.address):
         check_sizes(rows)
         workers = min(sweep.workers, max(1, len(jobs)))
         resources = job_resources(sweep.backend, sweep.device, sweep.threads)

@@ -100,7 +100,7 @@ def _task(fn: Callable, init: Callable | None, initargs: tuple, job):
 def job_resources(backend: str, device: str, threads: int) -> dict | None:
     """What one training job asks of a Ray node: a GPU for ``--device cuda``, and for ``auto``
     when the cluster has GPUs; else ``threads`` CPUs (one when 0). None for the local backend.
-    Call with the Ray session open."""
+    Call with the Ray connection open."""
     if backend != "ray":
         return None
     import ray
@@ -110,7 +110,7 @@ def job_resources(backend: str, device: str, threads: int) -> dict | None:
 
 
 @contextlib.contextmanager
-def session(backend: str, workers: int = 1, address: str | None = None):
+def connection(backend: str, workers: int = 1, address: str | None = None):
     """Hold one Ray connection for several ``run_jobs`` calls (a command's tasks one after
     another) instead of starting one per call; nothing for the local backend."""
     if backend != "ray":
