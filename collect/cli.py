@@ -96,8 +96,8 @@ class CollectConfig:
 
     def data_fields(self, model_hash: str | None = None) -> dict:
         """The fields that decide the data; how many, where they go, where they are computed and
-        overwrite do not. The
-        object set is recorded by the hash of its index, wherever its folder lies."""
+        overwrite do not. The object set is recorded by the hash of its index, wherever its
+        folder lies."""
         from pushgrasp.assets.index import load_objects
 
         d = dataclasses.asdict(self)
@@ -283,6 +283,12 @@ def _check_existing(cfg: CollectConfig, out: Path, fields: dict) -> None:
                          f"{(last + 1) * cfg.shard_size}, use another --out, or --overwrite to drop them")
 
 
+def _remove_partial(cfg: CollectConfig, out: Path) -> None:
+    """Delete the hidden files of this task and split's shards that were never renamed into place."""
+    for p in out.glob(f".{shard_glob(cfg.task, cfg.split)}*.tmp"):
+        p.unlink()
+
+
 def _prepare_out(cfg: CollectConfig, fields: dict):
     """Make and lock ``--out`` and check what it holds; returns (folder, lock)."""
     out = Path(cfg.out)
@@ -296,8 +302,7 @@ def _prepare_out(cfg: CollectConfig, fields: dict):
     lock = _lock(out)
     try:
         _check_existing(cfg, out, fields)
-        for p in out.glob(f".{shard_glob(cfg.task, cfg.split)}*.tmp"):
-            p.unlink()  # left by a killed run (no other run writes here: the lock is ours)
+        _remove_partial(cfg, out)  # left by a killed run (no other run writes here: the lock is ours)
         config_path = out / run_record_name(cfg.task, cfg.split)
         tmp = config_path.with_name(f".{config_path.name}.{os.getpid()}.tmp")
         tmp.write_text(json.dumps(fields, indent=1))
@@ -384,8 +389,7 @@ def _collect(cfg: CollectConfig, out: Path, fields: dict) -> dict:
     if unseen:  # written by a worker whose --out is another folder at the same path
         raise ValueError(f"{len(unseen)} shard(s) a worker wrote are not in {out} (first: {unseen[0]}); every Ray "
                          f"node must see --out as the same shared folder (docs/scaling.md)")
-    for p in out.glob(f".{shard_glob(cfg.task, cfg.split)}*.tmp"):
-        p.unlink()  # a worker that died mid-write left it; the shard was written again
+    _remove_partial(cfg, out)  # a worker that died mid-write left one; the shard was written again
     summary = _summary(cfg, fields, results, done, time.perf_counter() - start, workers)
     tmp = out / f".{summary_name(cfg.task, cfg.split)}.tmp"
     tmp.write_text(json.dumps(summary, indent=1))

@@ -129,11 +129,11 @@ def _episode(job: tuple[int, bool]) -> tuple[int, list, list]:
     return (i, *_WORKER["episode"](i, draw))
 
 
-def _evaluate(cfg: EvalConfig, task: str, out: Path, bar) -> tuple[dict, list]:
+def _evaluate(cfg: EvalConfig, task: str, norm: dict, out: Path, bar) -> tuple[dict, list]:
     """Run (or finish) ``task``'s episodes, spread over the backend's workers; every episode's
-    rows are recorded as it ends, and the results are summarised in episode order."""
+    rows are recorded as it ends, and the results are summarised in episode order. ``norm``:
+    the checkpoint's label normalisation (the poke figures are read through it)."""
     from pushgrasp.evaluate import report, rollouts
-    from pushgrasp.learn import checkpoint
 
     progress = rollouts.Progress(out / f".progress-{task}.jsonl", _key(cfg))
     images = 0 if task == "poke" else cfg.rollout_images
@@ -147,8 +147,8 @@ def _evaluate(cfg: EvalConfig, task: str, out: Path, bar) -> tuple[dict, list]:
         bar.update(1)
     rows = [r for i in sorted(by_episode) for r in by_episode[i]]
     if task == "poke":
-        norm = checkpoint.load(cfg.checkpoint)[1]["poke"]
-        return rollouts.summarise_poke(rows, np.array(norm["mean"]), np.array(norm["std"])), rows
+        poke = norm["poke"]
+        return rollouts.summarise_poke(rows, np.array(poke["mean"]), np.array(poke["std"])), rows
     if task == "grasp":
         result, cols = rollouts.summarise_grasp(rows, ["model", *cfg.baselines]), 1 + len(cfg.baselines)
     else:
@@ -207,7 +207,7 @@ def run(cfg: EvalConfig) -> dict:
 
     if not load_objects(cfg.objects).split(cfg.split):
         raise ValueError(f"the object set has no {cfg.split!r} objects")
-    net, _ = checkpoint.load(cfg.checkpoint)
+    net, norm = checkpoint.load(cfg.checkpoint)
     tasks = _heads(cfg, net)
     out = Path(cfg.out) if cfg.out else (Path(cfg.checkpoint) if Path(cfg.checkpoint).is_dir()
                                          else Path(cfg.checkpoint).parent) / "eval"
@@ -218,7 +218,7 @@ def run(cfg: EvalConfig) -> dict:
         for t in tasks:
             with tqdm(total=cfg.episodes, desc=f"evaluate {t}", unit="ep",
                       mininterval=0.1 if sys.stderr.isatty() else 30) as bar:
-                results[t], r = _evaluate(cfg, t, out, bar)
+                results[t], r = _evaluate(cfg, t, norm, out, bar)
             rows += r
     _write(out, results, rows)
     return results

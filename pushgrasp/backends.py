@@ -141,15 +141,9 @@ def _connect(workers: int, address: str | None) -> None:
 def _ray(fn, jobs, workers, address, init, initargs, resources) -> Iterator:
     import ray
 
-    started = not ray.is_initialized()
-    if started:
-        _connect(workers, address)
-    try:
+    with connection("ray", workers, address):
         task = ray.remote(max_retries=RETRIES, retry_exceptions=False, **resources)(_task)
         pending = [task.remote(fn, init, initargs, job) for job in jobs]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             yield ray.get(done[0])
-    finally:
-        if started:
-            ray.shutdown()
