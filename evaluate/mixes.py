@@ -8,7 +8,8 @@ at ``--total`` (and, with ``--fig7``, every Fig. 7 grasp mix), each the checkpoi
 validation AUC chose, grasp on the same seeded episodes. It prints, per model and pooled
 over folds, the success rate with its Wilson interval, and each mix's lead over the
 task-specific model: per fold with McNemar's p, and pooled with a 95% interval that
-resamples objects (their episodes together). Results go to SWEEP/closed-loop-OBJECTS.json.
+resamples objects (their episodes together). Results go to
+SWEEP/closed-loop-TOTAL-OBJECTS-SPLIT.json.
 """
 
 from __future__ import annotations
@@ -113,7 +114,7 @@ def _row(condition: str, entry: dict) -> str:
 
 
 def run(cfg: MixesConfig) -> dict:
-    """Evaluate every fold's models; writes SWEEP/closed-loop-OBJECTS-SPLIT.json, returns the report."""
+    """Evaluate every fold's models; writes SWEEP/closed-loop-TOTAL-OBJECTS-SPLIT.json, returns the report."""
     sweep = Path(cfg.sweep)
     found = models(sweep, cfg.total, cfg.fig7)
     if "task-specific" not in found or len(found) < 2:
@@ -124,7 +125,7 @@ def run(cfg: MixesConfig) -> dict:
     report = {"sweep": str(sweep), "total": cfg.total, "episodes": cfg.episodes, "objects": name,
               "split": cfg.split, "seed": cfg.seed,
               "conditions": {c: _entry(f, outcomes["task-specific"], c) for c, f in outcomes.items()}}
-    (sweep / f"closed-loop-{name}-{cfg.split}.json").write_text(json.dumps(report, indent=1))
+    (sweep / f"closed-loop-{cfg.total}-{name}-{cfg.split}.json").write_text(json.dumps(report, indent=1))
     return report
 
 

@@ -136,7 +136,7 @@ def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
     from pushgrasp.evaluate.mixes import main as mixes
 
     assert mixes(["--sweep", str(out), "--total", "32", "--episodes", "3"]) == 0
-    report = json.loads((out / "closed-loop-shipped-test.json").read_text())
+    report = json.loads((out / "closed-loop-32-shipped-test.json").read_text())
     assert set(report["conditions"]) == {"task-specific", "50% grasp + 50% push"}
     lead = report["conditions"]["50% grasp + 50% push"]["lead"]
     ts, mt = (report["conditions"][c]["success_rate"] for c in ("task-specific", "50% grasp + 50% push"))
