@@ -58,6 +58,9 @@ class EvalConfig:
     (default: the model policy's, 64)."""
     symmetries: bool = False
     """Score each grasp by the mean over the 8 quarter turns and mirrors of its patch."""
+    axes: bool = False
+    """Also score the silhouette's centroid and points along its two principal axes (13 more
+    grasp points, the heuristic's among them)."""
     workers: int = 1
     """Processes the episodes are spread over (one torch thread each when more than 1); with
     --backend ray and no --address, the CPUs of the local Ray instance. Does not change the results."""
@@ -94,7 +97,8 @@ def _policies(cfg: EvalConfig, net, norm: dict, device, task: str) -> dict:
 
     if task == "grasp":
         chosen = {"candidates": cfg.candidates} if cfg.candidates is not None else {}
-        model = make("grasp", "model", net=net, device=device, symmetries=cfg.symmetries, **chosen)
+        model = make("grasp", "model", net=net, device=device, symmetries=cfg.symmetries, axes=cfg.axes,
+                     **chosen)
         return {"model": model, **{b: make("grasp", b) for b in cfg.baselines}}
     return {"model": make("push", "model", net=net, norm=norm, device=device),
             "no push": make("push", "no push"), "random": make("push", "random")}

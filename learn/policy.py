@@ -6,7 +6,10 @@ choosing a grasp or a push from what the overhead camera sees.
 
 The chooser samples ``candidates`` points on the object's image region (as collection
 samples its one random point), crops the 64x64 patch around each, scores the 18 angles of
-every patch with the grasp head, and returns the best (point, angle).
+every patch with the grasp head, and returns the best (point, angle). With ``axes`` it also
+scores the points of the silhouette's two principal axes (``axis_points``): its centroid,
+where the heuristic grasps, and points at fixed fractions of the spread along each axis, so
+that the heuristic's grasp is always among the model's choices.
 
 With ``symmetries`` the score of each (patch, angle) is the mean logit over the eight
 quarter turns and mirror images of the patch, each read at the angle that the transform
@@ -26,11 +29,13 @@ from pushgrasp.episodes.scene import (
     PUSH_REACH,
     PUSH_Z_MAX,
     Observation,
+    mask_points,
     push_window_center,
     samples_on_mask,
 )
 
 CANDIDATES = 64  # grasp points scored per choice (x 18 angles each)
+AXIS_STEPS = (-1.5, -1.0, -0.5, 0.5, 1.0, 1.5)  # axis points, in standard deviations of the silhouette
 
 
 def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False) -> np.ndarray:
@@ -51,16 +56,32 @@ def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False) -> 
     return np.mean([o[:, m] for o, m in zip(out, moved, strict=True)], axis=0)
 
 
+def axis_points(obs: Observation) -> np.ndarray:
+    """(13, 2) table xy (m): the silhouette's centroid and the points ``AXIS_STEPS`` standard
+    deviations from it along its major and its minor axis (not always on the silhouette: a
+    ring's centroid is in its hole)."""
+    pts = mask_points(obs.camera, obs.mask)
+    centre = pts.mean(axis=0)
+    var, vecs = np.linalg.eigh(np.cov((pts - centre).T))  # ascending: the minor axis first
+    steps = np.array(AXIS_STEPS)[:, None]
+    along = [centre + steps * np.sqrt(max(var[i], 0.0)) * vecs[:, i] for i in (1, 0)]
+    return np.vstack([centre[None], *along])
+
+
 class GraspChooser:
     """Policy (observation, rng) -> the GraspAction with the highest predicted success."""
 
-    def __init__(self, net, device="cpu", candidates: int = CANDIDATES, symmetries: bool = False):
+    def __init__(self, net, device="cpu", candidates: int = CANDIDATES, symmetries: bool = False,
+                 axes: bool = False):
         if "grasp" not in net.tasks:
             raise ValueError(f"the checkpoint has no grasp head (it has {', '.join(net.tasks)})")
         self.net, self.device, self.candidates, self.symmetries = net, device, candidates, symmetries
+        self.axes = axes
 
     def __call__(self, obs: Observation, rng: np.random.Generator) -> GraspAction:
         cands = np.array([xy for xy, _ in samples_on_mask(obs, rng, self.candidates)])
+        if self.axes:  # after the draws, so the sampled points are the same with and without
+            cands = np.vstack([cands, axis_points(obs)])
         patches = np.stack([obs.camera.crop(obs.rgb, xy, S.PATCH_SIZE, S.IMAGE_SIZE) for xy in cands])
         scores = grasp_logits(self.net, patches, self.device, self.symmetries)
         k, a = np.unravel_index(int(np.argmax(scores)), scores.shape)
@@ -68,7 +89,7 @@ class GraspChooser:
 
 
 def grasp_model(net=None, checkpoint: str | None = None, device="cpu", candidates: int = CANDIDATES,
-                symmetries: bool = False, threads: int = 0) -> GraspChooser:
+                symmetries: bool = False, axes: bool = False, threads: int = 0) -> GraspChooser:
     """The registry's grasp "model" policy, from a network or a train-mtl run (or its
     checkpoint file); ``threads`` > 0 sets torch's CPU threads first. Its ``fingerprint`` is the
     first 24 hex digits of the checkpoint's SHA-256 (None for a network given directly)."""
@@ -84,7 +105,7 @@ def grasp_model(net=None, checkpoint: str | None = None, device="cpu", candidate
             torch.set_num_threads(threads)
         net = load(checkpoint)[0]
         fingerprint = hashlib.sha256(checkpoint_path(checkpoint).read_bytes()).hexdigest()[:24]
-    chooser = GraspChooser(net, device, candidates, symmetries)
+    chooser = GraspChooser(net, device, candidates, symmetries, axes)
     chooser.fingerprint = fingerprint
     return chooser
 

@@ -2,9 +2,11 @@ import numpy as np
 import pytest
 import torch
 
-from pushgrasp.learn import augment
+from pushgrasp.envs.camera import Camera
+from pushgrasp.episodes.scene import Observation
+from pushgrasp.learn import augment, policy
 from pushgrasp.learn.model import MultiTaskNet, to_tensor
-from pushgrasp.learn.policy import GraspChooser, grasp_logits
+from pushgrasp.learn.policy import AXIS_STEPS, GraspChooser, axis_points, grasp_logits
 
 
 @pytest.fixture(scope="module")
@@ -38,3 +40,49 @@ def test_symmetric_score_follows_the_grasp_through_each_transform(net, g):
 def test_chooser_needs_a_grasp_head():
     with pytest.raises(ValueError, match="no grasp head"):
         GraspChooser(MultiTaskNet("small", ("push",)))
+
+
+def _overhead(height: np.ndarray) -> Observation:
+    """An observation from a camera 1 m above the table looking straight down."""
+    h, w = height.shape
+    cam = Camera(K=np.array([[200.0, 0, w / 2], [0, 200.0, h / 2], [0, 0, 1]]), R=np.eye(3),
+                 t=np.array([0.0, 0.0, 1.0]), width=w, height=h)
+    return Observation(rgb=np.zeros((h, w, 3), np.uint8), height=height, camera=cam)
+
+
+def test_axis_points_lie_on_the_silhouettes_axes():
+    height = np.zeros((120, 160))
+    height[50:70, 30:130] = 0.05  # a bar 100 px long along the image's x, 20 px wide
+    obs = _overhead(height)
+    pts = axis_points(obs)
+    centre = obs.camera.pixel_to_table(np.array([[80.0, 60.0]]))[0]
+    np.testing.assert_allclose(pts[0], centre, atol=1e-9)  # the heuristic's grasp point
+    major, minor = pts[1:1 + len(AXIS_STEPS)], pts[1 + len(AXIS_STEPS):]
+    np.testing.assert_allclose(major[:, 1], centre[1], atol=1e-9)  # along the bar (table x)
+    np.testing.assert_allclose(minor[:, 0], centre[0], atol=1e-9)  # across it
+    sd_long, sd_short = 100 / np.sqrt(12) / 200, 20 / np.sqrt(12) / 200  # m: a uniform bar's spread at 200 px/m
+    np.testing.assert_allclose(np.sort(np.abs(major[:, 0] - centre[0])), np.sort(np.abs(AXIS_STEPS)) * sd_long,
+                               rtol=1e-3)
+    np.testing.assert_allclose(np.sort(np.abs(minor[:, 1] - centre[1])), np.sort(np.abs(AXIS_STEPS)) * sd_short,
+                               rtol=2e-2)
+
+
+def test_axes_add_the_axis_points_and_keep_the_drawn_ones(net, monkeypatch):
+    height = np.zeros((120, 160))
+    height[50:70, 30:130] = 0.05
+    obs = _overhead(height)
+    seen = []
+    real = policy.grasp_logits
+
+    def recording(net, patches, device, symmetries=False):
+        seen.append(len(patches))
+        return real(net, patches, device, symmetries)
+
+    monkeypatch.setattr(policy, "grasp_logits", recording)
+    GraspChooser(net, candidates=8)(obs, np.random.default_rng(3))
+    drawn = np.random.default_rng(3)
+    GraspChooser(net, candidates=8, axes=True)(obs, drawn)
+    assert seen == [8, 8 + 1 + 2 * len(AXIS_STEPS)]
+    plain = np.random.default_rng(3)
+    policy.samples_on_mask(obs, plain, 8)
+    assert drawn.random() == plain.random()  # the axis points draw nothing from the episode's stream
