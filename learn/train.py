@@ -594,12 +594,34 @@ def _evaluation(cfg: TrainConfig, out: Path, net, norm: dict, test: dict, val: d
     return row
 
 
+def machine(device) -> dict:
+    """What, beside the configuration, decides a run's bits: the device, the torch threads, and
+    on a CPU its model and the vector instructions torch uses. The math libraries pick their
+    kernels by instruction set, and kernels for different sets round differently (for the
+    small net's forward pass, oneDNN's AVX2 and AVX-512 paths differ by about 5e-8), so runs
+    repeat bit for bit only on CPUs of one kind."""
+    import torch
+
+    info = {"resolved_device": str(device), "torch_threads": torch.get_num_threads()}
+    if device.type == "cpu":
+        names = [ln.split(":", 1)[1].strip() for ln in _read("/proc/cpuinfo").splitlines()
+                 if ln.startswith("model name")]
+        info |= {"cpu": names[0] if names else "unknown", "cpu_capability": torch.backends.cpu.get_cpu_capability()}
+    return info
+
+
+def _read(path: str) -> str:
+    try:
+        return Path(path).read_text()
+    except OSError:  # not Linux
+        return ""
+
+
 def _start(cfg: TrainConfig, ranks, device, net, opt, sched, rng) -> tuple:
     """Rank 0 prepares the run folder; every rank learns whether to resume, and from what."""
     out, resume = _prepare_run_folder(cfg) if ranks.main else (Path(cfg.out), False)
     if ranks.main:
-        (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg) | {"resolved_device": str(device)},
-                                                    indent=1))
+        (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg) | machine(device), indent=1))
     resume = ranks.broadcast(resume)
     done, progress = _load_state(out, net, opt, sched, rng) if resume else (0, {})
     return out, done, progress

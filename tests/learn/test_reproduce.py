@@ -4,6 +4,8 @@ preset end to end."""
 import csv
 import json
 import math
+import os
+import sys
 
 import numpy as np
 import pytest
@@ -210,6 +212,34 @@ def test_cpu_training_repeats_bit_for_bit(data, tmp_path):
     assert a.keys() == b.keys() and all(torch_equal(a[k], b[k]) for k in a)
     strip = [line.rsplit(",", 1)[0] for line in (tmp_path / "a" / "metrics.csv").read_text().splitlines()]
     assert strip == [line.rsplit(",", 1)[0] for line in (tmp_path / "b" / "metrics.csv").read_text().splitlines()]
+
+
+def test_separate_processes_repeat_and_the_instruction_set_is_what_changes_the_bits(data, tmp_path):
+    """Runs in separate processes repeat to the bit on one CPU; capping the math libraries'
+    kernels at AVX2 (as on an older CPU) gives other bits, which repeat in turn. The second
+    half needs a CPU with AVX-512, where the cap changes which kernels run."""
+    import subprocess
+
+    import torch
+    from safetensors.torch import load_file
+
+    def train(name: str, env: dict) -> dict:
+        subprocess.run([sys.executable, "-m", "pushgrasp.learn.train", "--data", str(data), "--out",
+                        str(tmp_path / name), "--n-grasp", "24", "--n-push", "20", "--n-poke", "12", "--iters", "12",
+                        "--batch", "8", "--eval-every", "4", "--threads", "2", "--device", "cpu", "--seed", "3",
+                        "--fold", "1"], check=True, env=os.environ | env, capture_output=True)
+        return load_file(str(tmp_path / name / "model.safetensors"))
+
+    a, b = train("a", {}), train("b", {})
+    assert all(torch_equal(a[k], b[k]) for k in a)
+    config = json.loads((tmp_path / "a" / "config.json").read_text())
+    assert config["cpu_capability"] == torch.backends.cpu.get_cpu_capability() and config["torch_threads"] == 2
+    if not torch.backends.cpu.get_cpu_capability().startswith("AVX512"):
+        pytest.skip("no AVX-512 here: capping the kernels at AVX2 would change nothing")
+    avx2 = {"ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_ENABLE_INSTRUCTIONS": "AVX2"}
+    capped, again = train("avx2", avx2), train("avx2-again", avx2)
+    assert not all(torch_equal(a[k], capped[k]) for k in a)
+    assert all(torch_equal(capped[k], again[k]) for k in a)  # each instruction set repeats itself
 
 
 def torch_equal(x, y) -> bool:
