@@ -3,14 +3,19 @@ episode and label agreement.
 
     $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 2000 --seed 200
     $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 1000 --seed 100 --set hold=0.04
+    $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 1000 --seed 300 --against long --jitter 0.0005
 
 Each episode is drawn as `collect --task grasp` draws it (object, pose and the random grasp
 from episode_seed(seed, "grasp", i), training objects) and run with the long schedule; then
 the same scene is set up again from the same seed with the short schedule's settle, and
 the same grasp (table point and angle) is run with the short schedule. A label agrees when
 both say success or both say failure. ``--set KEY=VALUE`` changes a field of the short
-schedule (choose on one --seed, report on another). Prints steps per episode, agreement
-with its Wilson interval, the disagreements by reason, and the wall time per episode.
+schedule (choose on one --seed, report on another). ``--against long`` runs the long
+schedule twice, and ``--jitter M`` moves the second run's grasp point M metres in a seeded
+random direction: with both, the agreement is the labels' own noise floor, how often a
+label flips when the grasp moves by a fraction of a patch pixel (2.1 mm). Prints steps per
+episode, agreement with its Wilson interval, the disagreements by reason, and the wall time
+per episode.
 """
 
 from __future__ import annotations
@@ -42,23 +47,25 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--seed", type=int, default=200)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--against", choices=sorted(SCHEDULES), default="short", help="the second run's schedule")
+    p.add_argument("--jitter", type=float, default=0.0, help="m the second run's grasp point moves")
     a = p.parse_args()
     long = SCHEDULES["long"]
-    short = SCHEDULES["short"]
+    other = SCHEDULES[a.against]
     for kv in a.set:
         key, value = kv.split("=", 1)
-        kind = type(getattr(short, key))
-        short = dataclasses.replace(short, **{key: (value == "True") if kind is bool else kind(value)})
+        kind = type(getattr(other, key))
+        other = dataclasses.replace(other, **{key: (value == "True") if kind is bool else kind(value)})
     objects = load_objects(None).split("train")
     cells = WorkcellCache()
     policy = make("grasp", "random")
-    steps = {"long": [], "short": []}
-    seconds = {"long": 0.0, "short": 0.0}
+    steps = {"long": [], "second": []}
+    seconds = {"long": 0.0, "second": 0.0}
     agree, pairs = 0, collections.Counter()
     for i in tqdm(range(a.episodes), mininterval=10, file=sys.stderr):
         outcomes = {}
         action = None
-        for name, schedule in (("long", long), ("short", short)):
+        for name, schedule in (("long", long), ("second", other)):
             rng = np.random.default_rng(episode_seed(a.seed, "grasp", i))
             cell = cells.get(objects[int(rng.integers(len(objects)))])
             n0, t0 = cell.n_steps, time.perf_counter()
@@ -67,6 +74,9 @@ def main() -> None:
                 obs = observe(cell, rng, still=still, settle=settle)
                 if action is None:
                     action = policy(obs, rng)
+                elif a.jitter:
+                    turn = np.random.default_rng([a.seed, i, 1]).uniform(0, 2 * np.pi)
+                    action = dataclasses.replace(action, xy=action.xy + a.jitter * np.array([np.cos(turn), np.sin(turn)]))
                 outcomes[name] = execute_grasp(cell, action, schedule)
             except Discard:
                 break
@@ -75,21 +85,21 @@ def main() -> None:
             steps[name].append(cell.n_steps - n0)
         if len(outcomes) < 2:
             continue
-        lo, sh = outcomes["long"], outcomes["short"]
+        lo, sh = outcomes["long"], outcomes["second"]
         agree += lo.success == sh.success
         pairs[(lo.reason, sh.reason)] += 1
     n = sum(pairs.values())
     lo_ci, hi_ci = wilson(agree, n)
-    print(f"short schedule: {short}")
+    print(f"second run: {a.against} schedule {other}, grasp point moved {1000 * a.jitter:g} mm")
     print(f"{n} grasps (seed {a.seed}), both schedules run")
-    for name in ("long", "short"):
-        print(f"  {name:5s}: {np.mean(steps[name]):.0f} physics steps per episode (scene and grasp), "
+    for name in ("long", "second"):
+        print(f"  {name:6s}: {np.mean(steps[name]):.0f} physics steps per episode (scene and grasp), "
               f"{1000 * seconds[name] / max(1, len(steps[name])):.1f} ms per episode")
     print(f"  labels agree on {agree} of {n}: {agree / n:.2%} [{lo_ci:.2%}, {hi_ci:.2%}]")
-    succ = {k: sum(v for (x, y), v in pairs.items() if (x if k == 'long' else y) == 'held') / n for k in ('long', 'short')}
-    print(f"  success rate: long {succ['long']:.1%}, short {succ['short']:.1%}")
+    succ = {k: sum(v for (x, y), v in pairs.items() if (x if k == 'long' else y) == 'held') / n for k in ('long', 'second')}
+    print(f"  success rate: long {succ['long']:.1%}, second {succ['second']:.1%}")
     for (x, y), v in sorted(pairs.items(), key=lambda kv: -kv[1]):
-        print(f"    long {x:18s} short {y:18s} {v}")
+        print(f"    long {x:18s} second {y:18s} {v}")
 
 
 if __name__ == "__main__":
