@@ -31,8 +31,8 @@ from pushgrasp.envs.primitives import POKE_FLAT
 from pushgrasp.episodes.scene import (
     Observation,
     iter_on_mask,
-    mask_points,
     poke_region,
+    principal_axes,
     sample_on_mask,
     sample_push,
 )
@@ -115,10 +115,8 @@ def random_grasp() -> Callable[[Observation, np.random.Generator], GraspAction]:
 def heuristic_grasp() -> Callable[[Observation, np.random.Generator], GraspAction]:
     """At the silhouette's centroid, the fingers closing across its short axis."""
     def policy(obs: Observation, rng: np.random.Generator) -> GraspAction:
-        pts = mask_points(obs.camera, obs.mask)
-        centre = pts.mean(axis=0)
-        _, evecs = np.linalg.eigh(np.cov((pts - centre).T))
-        minor = evecs[:, 0]
+        centre, _, axes = principal_axes(obs)
+        minor = axes[:, 0]
         angle = math.degrees(math.atan2(minor[1], minor[0])) % 180.0
         return GraspAction(centre, int(round(angle / S.ANGLE_STEP_DEG)) % S.N_ANGLES)
     return policy

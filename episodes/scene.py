@@ -118,6 +118,15 @@ def mask_points(camera: Camera, mask: np.ndarray) -> np.ndarray:
     return camera.pixel_to_table(np.c_[cols + 0.5, rows + 0.5])
 
 
+def principal_axes(obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The silhouette on the table: (centroid xy m, variances along its axes m^2 ascending,
+    (2, 2) unit axes as columns, the minor axis first)."""
+    pts = mask_points(obs.camera, obs.mask)
+    centre = pts.mean(axis=0)
+    var, vecs = np.linalg.eigh(np.cov((pts - centre).T))
+    return centre, var, vecs
+
+
 # ---------------------------------------------------------------- pushes
 PUSH_GAP = 0.02  # m, free space between the fingers and the object's silhouette at the start
 PUSH_LENGTH = (0.03, 0.10)  # m, how far past the silhouette's edge a push continues

@@ -29,7 +29,7 @@ from pushgrasp.episodes.scene import (
     PUSH_REACH,
     PUSH_Z_MAX,
     Observation,
-    mask_points,
+    principal_axes,
     push_window_center,
     samples_on_mask,
 )
@@ -60,9 +60,7 @@ def axis_points(obs: Observation) -> np.ndarray:
     """(13, 2) table xy (m): the silhouette's centroid and the points ``AXIS_STEPS`` standard
     deviations from it along its major and its minor axis (not always on the silhouette: a
     ring's centroid is in its hole)."""
-    pts = mask_points(obs.camera, obs.mask)
-    centre = pts.mean(axis=0)
-    var, vecs = np.linalg.eigh(np.cov((pts - centre).T))  # ascending: the minor axis first
+    centre, var, vecs = principal_axes(obs)
     steps = np.array(AXIS_STEPS)[:, None]
     along = [centre + steps * np.sqrt(max(var[i], 0.0)) * vecs[:, i] for i in (1, 0)]
     return np.vstack([centre[None], *along])
