@@ -57,7 +57,7 @@ def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False) -> 
 
 
 def axis_points(obs: Observation) -> np.ndarray:
-    """(13, 2) table xy (m): the silhouette's centroid and the points ``AXIS_STEPS`` standard
+    """(1 + 2 len(AXIS_STEPS), 2) table xy (m): the silhouette's centroid and the points ``AXIS_STEPS`` standard
     deviations from it along its major and its minor axis (not always on the silhouette: a
     ring's centroid is in its hole)."""
     centre, var, vecs = principal_axes(obs)

@@ -604,17 +604,13 @@ def machine(device) -> dict:
 
     info = {"resolved_device": str(device), "torch_threads": torch.get_num_threads()}
     if device.type == "cpu":
-        names = [ln.split(":", 1)[1].strip() for ln in _read("/proc/cpuinfo").splitlines()
-                 if ln.startswith("model name")]
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:  # not Linux
+            cpuinfo = ""
+        names = [ln.split(":", 1)[1].strip() for ln in cpuinfo.splitlines() if ln.startswith("model name")]
         info |= {"cpu": names[0] if names else "unknown", "cpu_capability": torch.backends.cpu.get_cpu_capability()}
     return info
-
-
-def _read(path: str) -> str:
-    try:
-        return Path(path).read_text()
-    except OSError:  # not Linux
-        return ""
 
 
 def _start(cfg: TrainConfig, ranks, device, net, opt, sched, rng) -> tuple:

@@ -50,10 +50,15 @@ def _overhead(height: np.ndarray) -> Observation:
     return Observation(rgb=np.zeros((h, w, 3), np.uint8), height=height, camera=cam)
 
 
-def test_axis_points_lie_on_the_silhouettes_axes():
+@pytest.fixture
+def bar() -> Observation:
     height = np.zeros((120, 160))
     height[50:70, 30:130] = 0.05  # a bar 100 px long along the image's x, 20 px wide
-    obs = _overhead(height)
+    return _overhead(height)
+
+
+def test_axis_points_lie_on_the_silhouettes_axes(bar):
+    obs = bar
     pts = axis_points(obs)
     centre = obs.camera.pixel_to_table(np.array([[80.0, 60.0]]))[0]
     np.testing.assert_allclose(pts[0], centre, atol=1e-9)  # the heuristic's grasp point
@@ -67,10 +72,8 @@ def test_axis_points_lie_on_the_silhouettes_axes():
                                rtol=2e-2)
 
 
-def test_axes_add_the_axis_points_and_keep_the_drawn_ones(net, monkeypatch):
-    height = np.zeros((120, 160))
-    height[50:70, 30:130] = 0.05
-    obs = _overhead(height)
+def test_axes_add_the_axis_points_and_keep_the_drawn_ones(net, bar, monkeypatch):
+    obs = bar
     seen = []
     real = policy.grasp_logits
 
