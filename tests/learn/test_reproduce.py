@@ -216,8 +216,9 @@ def test_cpu_training_repeats_bit_for_bit(data, tmp_path):
 
 def test_separate_processes_repeat_and_the_instruction_set_is_what_changes_the_bits(data, tmp_path):
     """Runs in separate processes repeat to the bit on one CPU; capping the math libraries'
-    kernels at AVX2 (as on an older CPU) gives other bits, which repeat in turn. The second
-    half needs a CPU with AVX-512, where the cap changes which kernels run."""
+    kernels at AVX2 (as on an older CPU) gives other bits. The second half needs a CPU with
+    AVX-512, where the cap changes which kernels run. Whether capped runs repeat each other
+    is not asserted: on one CPU they did, on another they did not (docs/results.md)."""
     import subprocess
 
     import torch
@@ -237,9 +238,8 @@ def test_separate_processes_repeat_and_the_instruction_set_is_what_changes_the_b
     if not torch.backends.cpu.get_cpu_capability().startswith("AVX512"):
         pytest.skip("no AVX-512 here: capping the kernels at AVX2 would change nothing")
     avx2 = {"ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_ENABLE_INSTRUCTIONS": "AVX2"}
-    capped, again = train("avx2", avx2), train("avx2-again", avx2)
+    capped = train("avx2", avx2)
     assert not all(torch_equal(a[k], capped[k]) for k in a)
-    assert all(torch_equal(capped[k], again[k]) for k in a)  # each instruction set repeats itself
 
 
 def torch_equal(x, y) -> bool:
