@@ -60,6 +60,9 @@ class CollectConfig:
     """Also store the full overhead frames (256x256) of every episode."""
     overwrite: bool = False
     """Replace what DIR holds for this task and split if it was made with another config."""
+    modality: str = "rgb"
+    """rgb (the paper's images) or rgbd: each image also stored with the height the camera sees
+    in its window (docs/dataset-format.md), for train-mtl --modality rgbd. Changes no episode."""
     schedule: str = "long"
     """Grasp only: how long each phase of a grasp runs: long (every grasp the whole lift and
     hold, as every dataset so far) or short (fewer physics steps; see docs/benchmarks.md for
@@ -70,7 +73,7 @@ class CollectConfig:
     which the model's confident mistakes become training examples."""
 
     def __post_init__(self):
-        from pushgrasp.dataset.schema import TASKS
+        from pushgrasp.dataset.schema import MODALITIES, TASKS
 
         if self.task not in TASKS:
             raise ValueError(f"unknown task {self.task!r}; choose one of {', '.join(TASKS)}")
@@ -84,6 +87,8 @@ class CollectConfig:
             raise ValueError(f"--shard-size must be at least 1, got {self.shard_size}")
         from pushgrasp.envs.primitives import SCHEDULES
 
+        if self.modality not in MODALITIES:
+            raise ValueError(f"--modality must be one of {', '.join(MODALITIES)}, got {self.modality!r}")
         if self.schedule not in SCHEDULES:
             raise ValueError(f"--schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
         if self.schedule != "long" and self.task != "grasp":
@@ -107,8 +112,9 @@ class CollectConfig:
         from pushgrasp.dataset.schema import FORMAT_VERSION
 
         d["format_version"] = FORMAT_VERSION  # shards of another version are never resumed into
-        if self.schedule == "long":  # recorded only when not the schedule of every earlier
-            d.pop("schedule")  # dataset, so that their folders still resume
+        for key, first in (("schedule", "long"), ("modality", "rgb")):  # recorded only when not what every
+            if d[key] == first:  # earlier dataset was made with, so that their folders still resume
+                d.pop(key)
         if self.model is not None:  # the weights decide the data, wherever the file lies
             d["model"] = model_hash
         return d
@@ -119,7 +125,7 @@ _WORKER: dict = {}
 
 
 def _init_worker(objects_root: str | None, split: str, task: str, model: str | None = None,
-                 schedule: str = "long") -> None:
+                 schedule: str = "long", modality: str = "rgb") -> None:
     from pushgrasp.assets.index import load_objects
     from pushgrasp.envs.workcell import Workcell, WorkcellCache
 
@@ -131,7 +137,8 @@ def _init_worker(objects_root: str | None, split: str, task: str, model: str | N
     _WORKER["policy"] = _policy(task, model)
     from pushgrasp.envs.primitives import SCHEDULES
 
-    _WORKER["episode_args"] = {"schedule": SCHEDULES[schedule]} if task == "grasp" else {}
+    _WORKER["episode_args"] = {"heights": modality == "rgbd"} | (
+        {"schedule": SCHEDULES[schedule]} if task == "grasp" else {})
 
 
 def _policy(task: str, model: str | None):
@@ -382,7 +389,8 @@ def _collect(cfg: CollectConfig, out: Path, fields: dict) -> dict:
 
     jobs = [(cfg, i, str(out), fields) for i in todo]
     for r in run_jobs(_run_shard, jobs, workers, cfg.backend, cfg.address,
-                      init=_init_worker, initargs=(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule)):
+                      init=_init_worker,
+                      initargs=(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality)):
         record(r)
     bar.close()
     unseen = [r["shard"] for r in results if not (out / r["shard"]).is_file()]

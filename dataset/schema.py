@@ -63,6 +63,15 @@ SURFACE_Z = "surface_z"
 # optional, behind --save-images
 FULL_IMAGE = "full_image"
 FULL_IMAGE_END = "full_image_end"
+# optional, behind --modality rgbd: the height the camera sees in each image's window
+HEIGHT_SUFFIX = "_height"
+MODALITIES = {"rgb": 3, "rgbd": 4}  # the network's input channels: RGB, and RGB with the height
+HEIGHT_MM_MAX = 255  # heights are stored in whole mm and clipped here
+
+
+def height_of(image_field: str) -> str:
+    """The optional field that holds the height seen in ``image_field``'s window."""
+    return image_field + HEIGHT_SUFFIX
 
 N_ANGLES = 18  # grasp angles 0, 10, ..., 170 deg
 ANGLE_STEP_DEG = 10.0
@@ -84,13 +93,21 @@ class Field:
     unit: str
     meaning: str
     optional: bool = False
-    """Written only when asked (--save-images); the reader never requires it."""
+    """Written only when asked (--save-images, --modality rgbd); the reader never requires it."""
     read_v1: bool = False
     """Required also of a version-1 grasp shard."""
 
 
 _RGB = (IMAGE_SIZE, IMAGE_SIZE, 3)
 _FULL = (FULL_SIZE, FULL_SIZE, 3)
+IMAGE_FIELDS = {"grasp": (PATCH,), "push": (IMAGE_BEGIN, IMAGE_END), "poke": (IMAGE,)}  # the network's inputs
+
+
+def _heights(task: str) -> dict:
+    return {height_of(k): Field("u1", (IMAGE_SIZE, IMAGE_SIZE), "mm",
+                                f"height above the table seen in {k}'s window, clipped at {HEIGHT_MM_MAX}",
+                                optional=True) for k in IMAGE_FIELDS[task]}
+
 
 COMMON = {
     OBJECT_ID: Field("S", (), "", "the object's id in the object set's objects.json", read_v1=True),
@@ -111,7 +128,7 @@ FIELDS = {
         GRASP_PIXEL: Field("f4", (2,), "px", "grasp point in the overhead frame, (u, v)"),
         GRASP_REASON: Field("u1", (), "", f"index into {GRASP_REASONS}"),
         FULL_IMAGE: Field("u1", _FULL, "RGB", "the overhead frame", optional=True),
-    },
+    } | _heights("grasp"),
     "push": COMMON | {
         IMAGE_BEGIN: Field("u1", _RGB, "RGB", "0.30 m window centred on window_center, before the push"),
         IMAGE_END: Field("u1", _RGB, "RGB", "the same window after the push, the object settled"),
@@ -121,7 +138,7 @@ FIELDS = {
         POSE_AFTER: Field("f4", (7,), "m, quaternion (w, x, y, z)", "object pose after the push"),
         FULL_IMAGE: Field("u1", _FULL, "RGB", "the overhead frame before the push", optional=True),
         FULL_IMAGE_END: Field("u1", _FULL, "RGB", "the overhead frame after the push", optional=True),
-    },
+    } | _heights("push"),
     "poke": COMMON | {
         IMAGE: Field("u1", _RGB, "RGB", "0.135 m window centred on the poke point"),
         RESPONSE: Field("f4", (2,), "N/mm, N", "(slope, intercept) of force against depth while in contact"),
@@ -131,7 +148,7 @@ FIELDS = {
         POKE_XY: Field("f4", (2,), "m", "poke point, table frame"),
         SURFACE_Z: Field("f4", (), "m", "height of the contact surface under the probe"),
         FULL_IMAGE: Field("u1", _FULL, "RGB", "the overhead frame", optional=True),
-    },
+    } | _heights("poke"),
 }
 
 

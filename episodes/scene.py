@@ -16,6 +16,7 @@ import dataclasses
 
 import numpy as np
 
+from pushgrasp.dataset import schema as S
 from pushgrasp.envs.camera import Camera
 from pushgrasp.envs.workcell import IKError, PhysicsError, Workcell
 
@@ -83,6 +84,13 @@ def look(cell: Workcell) -> Observation:
     """The overhead frame of the scene as it is now."""
     rgb, height = cell.render_rgb_height()
     return Observation(rgb=rgb, height=height, camera=cell.camera)
+
+
+def crop_height(camera: Camera, height: np.ndarray, xy: np.ndarray, size: float) -> np.ndarray:
+    """(64, 64) uint8: the height above the table (whole mm, clipped at S.HEIGHT_MM_MAX) seen in
+    the window of ``size`` m centred on ``xy``, as ``Camera.crop`` frames the RGB image."""
+    h = camera.crop(np.asarray(height, dtype=np.float32), xy, size, S.IMAGE_SIZE)
+    return np.clip(np.rint(1000.0 * h), 0, S.HEIGHT_MM_MAX).astype(np.uint8)
 
 
 def _mask_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -20,6 +20,7 @@ from pushgrasp.episodes.scene import (
     Discard,
     Observation,
     check_on_table,
+    crop_height,
     guarded,
     look,
     observe,
@@ -51,9 +52,10 @@ def execute_push(cell: Workcell, action: PushAction):
 
 
 def grasp_episode(cell: Workcell, rng: np.random.Generator, policy, save_images: bool = False,
-                  schedule: GraspSchedule = SCHEDULES["long"]) -> dict:
+                  heights: bool = False, schedule: GraspSchedule = SCHEDULES["long"]) -> dict:
     """Drop the object, let ``policy`` choose a grasp from the overhead frame, grasp, each
-    phase as long as ``schedule`` says."""
+    phase as long as ``schedule`` says. With ``heights`` (as with every task) the row also holds
+    the height seen in each image's window (``--modality rgbd``)."""
     settle, still = schedule.settle_phases()
     obs = observe(cell, rng, still=still, settle=settle)
     pose = cell.object_pose()
@@ -69,12 +71,15 @@ def grasp_episode(cell: Workcell, rng: np.random.Generator, policy, save_images:
         S.GRASP_PIXEL: np.asarray(uv).astype(np.float32),
         S.GRASP_REASON: np.uint8(S.GRASP_REASONS.index(outcome.reason)),
     }
+    if heights:
+        row[S.height_of(S.PATCH)] = crop_height(obs.camera, obs.height, action.xy, S.PATCH_SIZE)
     if save_images:
         row[S.FULL_IMAGE] = obs.rgb
     return row
 
 
-def push_episode(cell: Workcell, rng: np.random.Generator, policy, save_images: bool = False) -> dict:
+def push_episode(cell: Workcell, rng: np.random.Generator, policy, save_images: bool = False,
+                 heights: bool = False) -> dict:
     """Object at rest, image, the policy's push, image again once the object settled.
 
     Whether the push moved the object is stored (``contact``); a push that missed keeps its
@@ -95,12 +100,16 @@ def push_episode(cell: Workcell, rng: np.random.Generator, policy, save_images: 
         S.CONTACT: np.uint8(outcome.contact),
         S.POSE_AFTER: outcome.pose_after.astype(np.float32),
     }
+    if heights:
+        row[S.height_of(S.IMAGE_BEGIN)] = crop_height(obs.camera, obs.height, centre, S.PUSH_WINDOW)
+        row[S.height_of(S.IMAGE_END)] = crop_height(obs.camera, end.height, centre, S.PUSH_WINDOW)
     if save_images:
         row[S.FULL_IMAGE], row[S.FULL_IMAGE_END] = obs.rgb, end.rgb
     return row
 
 
-def poke_episode(cell: Workcell, rng: np.random.Generator, policy=None, save_images: bool = False) -> dict:
+def poke_episode(cell: Workcell, rng: np.random.Generator, policy=None, save_images: bool = False,
+                 heights: bool = False) -> dict:
     """Object at rest, image, a press with the fingertip probe at a point on the object.
 
     ``policy`` (default: the registry's random poke) offers points one at a time; the first
@@ -130,6 +139,8 @@ def poke_episode(cell: Workcell, rng: np.random.Generator, policy=None, save_ima
         S.POKE_XY: xy.astype(np.float32),
         S.SURFACE_Z: np.float32(outcome.surface_z),
     }
+    if heights:
+        row[S.height_of(S.IMAGE)] = crop_height(obs.camera, obs.height, xy, S.POKE_WINDOW)
     if save_images:
         row[S.FULL_IMAGE] = obs.rgb
     return row

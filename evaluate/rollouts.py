@@ -222,18 +222,20 @@ def poke_episode_rows(eps: EvalEpisodes, i: int, net, norm: dict, device) -> lis
     leaves these out too) or when the scene fails."""
     import torch
 
-    from pushgrasp.learn.model import to_tensor
+    from pushgrasp.learn.model import to_tensor, with_height
 
     cell, rng = eps.get(i)
+    rgbd = net.modality == "rgbd"
     try:
-        row = poke_episode(cell, rng)
+        row = poke_episode(cell, rng, heights=rgbd)
     except Discard:
         return []
     if not row[S.CONTACT]:
         return []
     mean, std = np.array(norm["poke"]["mean"]), np.array(norm["poke"]["std"])
     with torch.no_grad():
-        pred = net.poke(to_tensor(row[S.IMAGE][None], device)).cpu().numpy()[0] * std + mean
+        image = with_height(row[S.IMAGE][None], row[S.height_of(S.IMAGE)][None]) if rgbd else row[S.IMAGE][None]
+        pred = net.poke(to_tensor(image, device)).cpu().numpy()[0] * std + mean
     return [{"task": "poke", "episode": i, "policy": "model", "object_id": cell.obj.object_id,
              "slope": float(row[S.RESPONSE][0]), "intercept": float(row[S.RESPONSE][1]),
              "pred_slope": float(pred[0]), "pred_intercept": float(pred[1])}]

@@ -23,7 +23,7 @@ def save(path: Path, net: MultiTaskNet, norm: dict, extra: dict | None = None) -
     """Write atomically: a temporary file renamed into place."""
     path = Path(path)
     meta = {"preset": net.preset, "tasks": json.dumps(list(net.tasks)), "norm": json.dumps(norm),
-            "head_norm": json.dumps(net.head_norm),
+            "head_norm": json.dumps(net.head_norm), "modality": net.modality,
             "extra": json.dumps(extra or {})}
     tmp = path.with_name(f".{path.name}.tmp")
     save_file({k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}, str(tmp), metadata=meta)
@@ -59,8 +59,9 @@ def load(path: Path | str, expect_preset: str | None = None, device: str = "cpu"
                 raise ValueError(f"no {key!r} in its metadata")
         if expect_preset is not None and meta["preset"] != expect_preset:
             raise ValueError(f"it holds a {meta['preset']!r} model, not {expect_preset!r}; pass --arch {meta['preset']}")
-        # Checkpoints written before head_norm existed have none: the paper's heads.
-        net = MultiTaskNet(meta["preset"], tuple(json.loads(meta["tasks"])), json.loads(meta.get("head_norm", "false")))
+        # Checkpoints written before head_norm and modality existed have neither: the paper's heads and input.
+        net = MultiTaskNet(meta["preset"], tuple(json.loads(meta["tasks"])), json.loads(meta.get("head_norm", "false")),
+                           meta.get("modality", "rgb"))
         net.load_state_dict(load_file(str(path), device="cpu"))
         norm = json.loads(meta["norm"])
     except (SafetensorError, OSError, RuntimeError, TypeError, KeyError, json.JSONDecodeError) as err:

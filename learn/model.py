@@ -3,6 +3,7 @@
     >>> net = MultiTaskNet("small", tasks=("grasp", "push"))
     >>> net.grasp(patches)                     # (B, 18) logits, patches (B, 3, 64, 64) float
     >>> net.push(image_begin, image_end)       # (B, 5)
+    >>> MultiTaskNet("small", modality="rgbd")  # inputs (B, 4, 64, 64): RGB and the height seen
 
 Strides and pooling (the paper gives none): conv1 has stride 2 and each of conv1 and conv2
 is followed by 2x2 max pooling; every conv is 'same'-padded. A 64x64 input then gives
@@ -15,8 +16,11 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import torch
 from torch import nn
+
+from pushgrasp.dataset.schema import MODALITIES
 
 TASKS = ("grasp", "push", "poke")
 
@@ -51,21 +55,25 @@ class MultiTaskNet(nn.Module):
     """Args: preset: 'paper' or 'small'. tasks: which heads exist (a subset of TASKS).
     head_norm: BatchNorm1d after each hidden fc layer of the heads (not in the paper: the
     paper's heads have none, and their ReLUs die in the first optimiser steps,
-    docs/results.md "Leaving the plateau")."""
+    docs/results.md "Leaving the plateau"). modality: 'rgb' (the paper's input) or 'rgbd' (a
+    fourth input channel: the height seen, ``with_height``)."""
 
-    def __init__(self, preset: str, tasks: tuple[str, ...] = TASKS, head_norm: bool = False):
+    def __init__(self, preset: str, tasks: tuple[str, ...] = TASKS, head_norm: bool = False,
+                 modality: str = "rgb"):
         super().__init__()
         if preset not in PRESETS:
             raise ValueError(f"unknown preset {preset!r}; choose one of {sorted(PRESETS)}")
         bad = [t for t in tasks if t not in TASKS]
         if bad or not tasks:
             raise ValueError(f"tasks must be a non-empty subset of {TASKS}, got {tasks}")
+        if modality not in MODALITIES:
+            raise ValueError(f"unknown modality {modality!r}; choose one of {', '.join(MODALITIES)}")
         self.preset, self.tasks = preset, tuple(t for t in TASKS if t in tasks)
-        self.head_norm = head_norm
+        self.head_norm, self.modality = head_norm, modality
         p = PRESETS[preset]
         c1, c2, c3 = p.conv
         self.tower = nn.Sequential(
-            *_conv(3, c1, 11, stride=2), nn.MaxPool2d(2),
+            *_conv(MODALITIES[modality], c1, 11, stride=2), nn.MaxPool2d(2),
             *_conv(c1, c2, 11), nn.MaxPool2d(2),
             *_conv(c2, c3, 5),
         )
@@ -86,7 +94,8 @@ class MultiTaskNet(nn.Module):
                 *_hidden(p.poke_fc, p.poke_fc, head_norm), nn.ReLU(inplace=True), nn.Linear(p.poke_fc, 2))
 
     def features(self, images: torch.Tensor) -> torch.Tensor:
-        """(B, 3, 64, 64) float images in [0, 1] -> (B, c3, 8, 8) shared features."""
+        """(B, C, 64, 64) float images in [0, 1] (C: 3, or 4 with the height) -> (B, c3, 8, 8)
+        shared features."""
         return self.tower(images)
 
     def _need(self, task: str) -> None:
@@ -129,7 +138,13 @@ def euclidean_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return 0.5 * ((pred - target) ** 2).sum(dim=1).mean()
 
 
+def with_height(images: np.ndarray, heights: np.ndarray) -> np.ndarray:
+    """uint8 (B, 64, 64, 3) images and (B, 64, 64) heights (mm) -> (B, 64, 64, 4), the input
+    of an rgbd network: a height of 255 mm reads as 1, as a full colour channel does."""
+    return np.concatenate([images, heights[..., None]], axis=-1)
+
+
 def to_tensor(images, device) -> torch.Tensor:
-    """uint8 (B, 64, 64, 3) array -> float (B, 3, 64, 64) in [0, 1] on ``device``."""
+    """uint8 (B, 64, 64, C) array -> float (B, C, 64, 64) in [0, 1] on ``device``."""
     t = torch.as_tensor(images, device=device)
     return t.permute(0, 3, 1, 2).float().div_(255.0)

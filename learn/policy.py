@@ -29,6 +29,7 @@ from pushgrasp.episodes.scene import (
     PUSH_REACH,
     PUSH_Z_MAX,
     Observation,
+    crop_height,
     principal_axes,
     push_window_center,
     samples_on_mask,
@@ -39,7 +40,7 @@ AXIS_STEPS = (-1.5, -1.0, -0.5, 0.5, 1.0, 1.5)  # axis points, in standard devia
 
 
 def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False) -> np.ndarray:
-    """(K, 18) grasp logits of uint8 patches (K, 64, 64, 3); with ``symmetries``, the mean over the 8."""
+    """(K, 18) grasp logits of uint8 patches (K, 64, 64, C); with ``symmetries``, the mean over the 8."""
     import torch
 
     from pushgrasp.learn import augment
@@ -54,6 +55,17 @@ def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False) -> 
     # the grasp at angle a of the patch is the grasp at angle a' of the transformed patch
     moved = [augment.angles(angle, np.tile(g, (S.N_ANGLES, 1))).numpy() for g in transforms]
     return np.mean([o[:, m] for o, m in zip(out, moved, strict=True)], axis=0)
+
+
+def network_images(net, camera, rgb: np.ndarray, height: np.ndarray, points: np.ndarray, size: float) -> np.ndarray:
+    """(K, 64, 64, C) uint8: the windows of ``size`` m centred on ``points`` (K, 2) of one frame,
+    as ``net`` reads them (C = 4 for an rgbd network: the height seen, as collection stores it)."""
+    from pushgrasp.learn.model import with_height
+
+    images = np.stack([camera.crop(rgb, xy, size, S.IMAGE_SIZE) for xy in points])
+    if net.modality == "rgb":
+        return images
+    return with_height(images, np.stack([crop_height(camera, height, xy, size) for xy in points]))
 
 
 def axis_points(obs: Observation) -> np.ndarray:
@@ -80,7 +92,7 @@ class GraspChooser:
         cands = np.array([xy for xy, _ in samples_on_mask(obs, rng, self.candidates)])
         if self.axes:  # after the draws, so the sampled points are the same with and without
             cands = np.vstack([cands, axis_points(obs)])
-        patches = np.stack([obs.camera.crop(obs.rgb, xy, S.PATCH_SIZE, S.IMAGE_SIZE) for xy in cands])
+        patches = network_images(self.net, obs.camera, obs.rgb, obs.height, cands, S.PATCH_SIZE)
         scores = grasp_logits(self.net, patches, self.device, self.symmetries)
         k, a = np.unravel_index(int(np.argmax(scores)), scores.shape)
         return GraspAction(cands[k], int(a), float(1 / (1 + np.exp(-scores[k, a]))))
@@ -124,9 +136,10 @@ class PushModel:
         from pushgrasp.learn.model import to_tensor
 
         centre = push_window_center(obs.camera, obs.height, obs.goal_height)  # as in collection
+        begin = network_images(self.net, obs.camera, obs.rgb, obs.height, centre[None], S.PUSH_WINDOW)
+        end = network_images(self.net, obs.camera, obs.goal_rgb, obs.goal_height, centre[None], S.PUSH_WINDOW)
         with torch.no_grad():
-            pred = self.net.push(to_tensor(obs.camera.crop(obs.rgb, centre, S.PUSH_WINDOW)[None], self.device),
-                                 to_tensor(obs.camera.crop(obs.goal_rgb, centre, S.PUSH_WINDOW)[None], self.device))
+            pred = self.net.push(to_tensor(begin, self.device), to_tensor(end, self.device))
         a = pred.cpu().numpy()[0] * self.std + self.mean + np.array([*centre, *centre, 0])
         a[:4] = np.clip(a[:4], -PUSH_REACH, PUSH_REACH)
         a[4] = float(np.clip(a[4], PUSH_HEIGHT[0], PUSH_Z_MAX))

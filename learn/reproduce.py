@@ -237,12 +237,13 @@ def train_config(sweep: Sweep, counts: dict[str, int], fold: int):
 
 
 def run_key(cfg, fingerprint: list) -> str:
-    from pushgrasp.learn.train import NOT_RESULT_FIELDS
-
     """A hash of everything that decides a run's result: its configuration less where it is
-    written, how many threads or which device computes it, whether it may replace a folder, and
-    the data's shards."""
-    fields = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in NOT_RESULT_FIELDS + ("data",)}
+    written, how many threads or which device computes it, whether it may replace a folder
+    (and less the fields added since at the value runs had before them), and the data's shards."""
+    from pushgrasp.learn.train import ADDED_FIELDS, NOT_RESULT_FIELDS
+
+    fields = {k: v for k, v in dataclasses.asdict(cfg).items()
+              if k not in NOT_RESULT_FIELDS + ("data",) and not (k in ADDED_FIELDS and ADDED_FIELDS[k] == v)}
     blob = json.dumps({"config": fields, "data": fingerprint}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

@@ -57,6 +57,9 @@ class TrainConfig:
     """Poke training examples to draw (pokes with contact)."""
     arch: str = "small"
     """'paper' (the paper's layer sizes, for a GPU) or 'small' (CPU)."""
+    modality: str = "rgb"
+    """rgb (the paper's images) or rgbd: the height the camera sees as a fourth input channel;
+    needs data collected with --modality rgbd."""
     iters: int = 2000
     """Training iterations; each draws a batch of every task."""
     batch: int = 128
@@ -113,6 +116,10 @@ class TrainConfig:
 
         if self.arch not in PRESETS:
             raise ValueError(f"--arch must be one of {sorted(PRESETS)}, got {self.arch!r}")
+        from pushgrasp.dataset.schema import MODALITIES
+
+        if self.modality not in MODALITIES:
+            raise ValueError(f"--modality must be one of {', '.join(MODALITIES)}, got {self.modality!r}")
         for name, value in RECIPES[self.arch].items():  # what was left to the preset
             if getattr(self, name) is None:
                 object.__setattr__(self, name, value)
@@ -147,14 +154,33 @@ class TrainConfig:
         return {"grasp": self.n_grasp, "push": self.n_push, "poke": self.n_poke}
 
 
-def read_fields(task: str) -> list[str]:
+def read_fields(task: str, modality: str = "rgb") -> list[str]:
     """The fields training reads of a task's shards (the rest, full frames included, stay on disk)."""
     from pushgrasp.dataset import schema as S
 
+    heights = [S.height_of(k) for k in S.IMAGE_FIELDS[task]] if modality == "rgbd" else []
     return [S.OBJECT_ID, *{"grasp": (S.PATCH, S.ANGLE_INDEX, S.SUCCESS),
                            "push": (S.IMAGE_BEGIN, S.IMAGE_END, S.ACTION, S.WINDOW_CENTER, S.CONTACT,
                                     S.OBJECT_POSE, S.POSE_AFTER, S.OBJECT_EXTENT),
-                           "poke": (S.IMAGE, S.RESPONSE, S.CONTACT, S.MATERIAL)}[task]]
+                           "poke": (S.IMAGE, S.RESPONSE, S.CONTACT, S.MATERIAL)}[task], *heights]
+
+
+def _network_images(task: str, d: dict, modality: str, where: str) -> dict:
+    """``d`` with each image field as the network reads it: with ``rgbd``, its height stacked on
+    as a fourth channel (and the height fields dropped)."""
+    from pushgrasp.dataset import schema as S
+    from pushgrasp.dataset.reader import DatasetError
+    from pushgrasp.learn.model import with_height
+
+    if modality == "rgb":
+        return d
+    d = dict(d)
+    for key in S.IMAGE_FIELDS[task]:
+        if len(d.get(S.height_of(key), ())) != len(d[key]):
+            raise DatasetError(f"not every {task} shard in {where} holds {S.height_of(key)!r}, which --modality "
+                               f"rgbd needs; collect with 'collect --task {task} --modality rgbd' into another --out")
+        d[key] = with_height(d[key], d.pop(S.height_of(key)))
+    return d
 
 
 def _targets(task: str, d: dict) -> dict:
@@ -237,13 +263,15 @@ def load_training_data(cfg: TrainConfig) -> tuple[dict, dict, dict]:
     from pushgrasp.dataset.schema import TASK_IDS
 
     train, val, test = {}, {}, {}
+    where = ", ".join(cfg.data)
     for task, n in cfg.counts.items():
         if n == 0:
             continue
         if not shard_paths(list(cfg.data), task, "train"):
-            raise DatasetError(f"no {task}-train-*.h5 shards in {', '.join(cfg.data)}; "
+            raise DatasetError(f"no {task}-train-*.h5 shards in {where}; "
                                f"collect them with 'collect --task {task} --n N --out DIR'")
-        raw = load_task(list(cfg.data), task, "train", read_fields(task))
+        raw = _network_images(task, load_task(list(cfg.data), task, "train", read_fields(task, cfg.modality)),
+                              cfg.modality, where)
         full = _targets(task, raw)
         pool = np.arange(len(raw[S.OBJECT_ID]))
         if task == "grasp" and cfg.grasp_success_share:
@@ -255,7 +283,7 @@ def load_training_data(cfg: TrainConfig) -> tuple[dict, dict, dict]:
             kept = f" (the rest of the objects are held out for validation by --val-share {cfg.val_share})" \
                 if cfg.val_share else ""
             raise DatasetError(f"--n-{task} {n} asks for more {task} examples than the data hold{regime}: "
-                               f"{available} in {', '.join(cfg.data)}{kept}")
+                               f"{available} in {where}{kept}")
         rng = np.random.default_rng([FOLD_SALT, cfg.fold, TASK_IDS[task]])
         pick = pool[~held][rng.permutation(available)[:n]]
         train[task] = _measured(task, _rows(full, pick), cfg.push_misses)
@@ -267,7 +295,8 @@ def load_training_data(cfg: TrainConfig) -> tuple[dict, dict, dict]:
             log.warning("no %s training object falls in the validation share %s: %s has no validation set",
                         task, cfg.val_share, task)
         if shard_paths(list(cfg.data), task, "test"):
-            t = _targets(task, load_task(list(cfg.data), task, "test", read_fields(task)))
+            t = _targets(task, _network_images(
+                task, load_task(list(cfg.data), task, "test", read_fields(task, cfg.modality)), cfg.modality, where))
             if task == "grasp" and cfg.grasp_success_share:
                 t = _rows(t, rare_successes(t["success"], cfg.grasp_success_share, 1))
             test[task] = _measured(task, t, cfg.push_misses)
@@ -516,6 +545,9 @@ class _Log:
 
 
 NOT_RESULT_FIELDS = ("out", "threads", "device", "overwrite")  # what a run's result does not depend on
+# Fields added after runs of record were made, with the value those runs had: a run at that
+# value is the run it was before, so its folder resumes and its sweep key does not change.
+ADDED_FIELDS = {"modality": "rgb"}
 STATE = "state.pt"  # the full training state at the last evaluation, while a run is unfinished
 RUN_OUTPUTS = ("config.json", "metrics.csv", "metrics.json", "model*.safetensors", "tensorboard", STATE)
 
@@ -565,7 +597,8 @@ def _prepare_run_folder(cfg: TrainConfig) -> tuple[Path, bool]:
         except json.JSONDecodeError:
             old = {}
         new = json.loads(json.dumps(dataclasses.asdict(cfg)))  # as config.json holds it: tuples as lists
-        diff = {k: (old.get(k), v) for k, v in new.items() if k not in NOT_RESULT_FIELDS and old.get(k) != v}
+        diff = {k: (old.get(k, ADDED_FIELDS.get(k)), v) for k, v in new.items()
+                if k not in NOT_RESULT_FIELDS and old.get(k, ADDED_FIELDS.get(k)) != v}
         if diff and not cfg.overwrite:
             raise ValueError(f"{out} holds a run of another configuration (old, new: {diff}); use another --out "
                              f"or --overwrite to replace it")
@@ -645,7 +678,7 @@ def run(cfg: TrainConfig) -> dict:
     ceiling = ceilings(train, test, truth_train, truth_test, norm)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    net = MultiTaskNet(cfg.arch, tuple(train), head_norm=cfg.head_norm).to(device)
+    net = MultiTaskNet(cfg.arch, tuple(train), head_norm=cfg.head_norm, modality=cfg.modality).to(device)
     if ranks.world > 1:
         distributed.global_batchnorm(net)
     opt, sched = _optimiser(cfg, net)
