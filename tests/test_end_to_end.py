@@ -183,6 +183,19 @@ def test_a_run_folder_of_another_config_is_refused_unless_overwritten(data, tmp_
     assert json.loads((tmp_path / "config.json").read_text())["lr"] == 0.01
 
 
+def test_a_run_made_before_the_modality_existed_is_the_same_run(data, tmp_path, capsys):
+    """A config.json without ``modality`` (every run before it was added) holds an RGB run."""
+    args = ["--data", str(data), "--n-grasp", "6", "--iters", "2", "--batch", "4", "--out", str(tmp_path)]
+    assert train(args) == 0
+    config = json.loads((tmp_path / "config.json").read_text())
+    del config["modality"]
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    capsys.readouterr()
+    assert train(args) == 0  # not refused as a run of another configuration
+    assert "another configuration" not in capsys.readouterr().err
+    assert json.loads((tmp_path / "config.json").read_text())["modality"] == "rgb"
+
+
 def test_a_diverging_run_ends_in_an_error_line_and_leaves_no_model(data, tmp_path, capsys):
     assert train(["--data", str(data), "--n-grasp", "6", "--iters", "50", "--batch", "4", "--lr", "1e12",
                   "--optimizer", "adam", "--out", str(tmp_path)]) == 2
