@@ -32,6 +32,7 @@ from pushgrasp.config import build, parser
 log = logging.getLogger(__name__)
 
 OPTIMIZERS = ("rmsprop", "adam")
+PRECISIONS = ("auto", "fp32", "bf16")
 FOLD_SALT = 7919  # folds draw from their own stream, independent of --seed
 RARE_SALT = 104729  # the paper's class regime draws its successes from its own stream
 VAL_SALT = b"pushgrasp-validation:"  # hashed with an object's id: is it held out for validation?
@@ -80,6 +81,12 @@ class TrainConfig:
     """Iterations between evaluations on the validation and test splits (a row of metrics.csv)."""
     device: str = "auto"
     """'cpu', 'cuda' or 'auto' (a GPU when there is one)."""
+    precision: str = "auto"
+    """fp32, or bf16: the forward pass under bfloat16 autocast (weights, optimiser state and
+    evaluation stay float32). auto: bf16 on a CUDA device that has it, else fp32, so that runs
+    on a CPU are what they always were."""
+    compile: bool = False
+    """torch.compile the joint loss (for a GPU: the first iterations spend time compiling)."""
     seed: int = 0
     """Initialisation and batch order."""
     fold: int = 0
@@ -136,6 +143,8 @@ class TrainConfig:
             raise ValueError(f"--optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}")
         if self.warmup < 0:
             raise ValueError(f"--warmup must be >= 0, got {self.warmup}")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"--precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}")
         if self.device not in ("auto", "cpu", "cuda"):
             raise ValueError(f"--device must be auto, cpu or cuda, got {self.device!r}")
         if not self.data:
@@ -459,7 +468,7 @@ def _device(cfg: TrainConfig):
                         ("cpu" if cfg.device == "auto" else cfg.device))
 
 
-def _optimiser(cfg: TrainConfig, net):
+def optimiser(cfg: TrainConfig, net):
     """The optimiser and its schedule: linear warm-up (if any), then x0.1 every lr_step steps."""
     import torch
 
@@ -475,9 +484,36 @@ def _optimiser(cfg: TrainConfig, net):
     return opt, torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
 
 
-def _step(cfg: TrainConfig, loss_of, opt, sched, dev: dict, stats: dict, rng, ranks, it: int) -> dict:
+def resolved_precision(precision: str, device) -> str:
+    """fp32 or bf16: what ``precision`` (PRECISIONS) means on ``device``."""
+    import torch
+
+    if precision != "auto":
+        return precision
+    return "bf16" if device.type == "cuda" and torch.cuda.is_bf16_supported() else "fp32"
+
+
+def autocast(device, precision: str):
+    """The context the forward pass runs in: bfloat16 autocast for bf16, nothing for fp32."""
+    import torch
+
+    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16")
+
+
+def for_device(net, device):
+    """``net`` on ``device``; on a GPU with channels-last weights, the layout of the images as
+    they are stored (NHWC, which ``to_tensor`` hands on without a copy), so convolutions take
+    the GPU's fastest kernels. On a CPU nothing else changes."""
+    import torch
+
+    net = net.to(device)
+    return net.to(memory_format=torch.channels_last) if device.type == "cuda" else net
+
+
+def train_step(cfg: TrainConfig, loss_of, opt, sched, dev: dict, stats: dict, rng, ranks, it: int,
+          cast) -> dict:
     """One iteration: a batch of every task (this rank's share of the global one), the joint
-    loss, one optimiser step; the log row (losses averaged over the ranks)."""
+    loss under ``cast`` (``autocast``), one optimiser step; the log row (losses averaged over the ranks)."""
     import torch
 
     from pushgrasp.learn import augment
@@ -489,7 +525,8 @@ def _step(cfg: TrainConfig, loss_of, opt, sched, dev: dict, stats: dict, rng, ra
         b[t] = _batch(dev[t], ranks.share(idx), t, None if g is None else ranks.share(g))
     for t, (mean, std) in stats.items():
         b[t]["target"] = (b[t]["target"] - mean) / std
-    losses = loss_of(b)
+    with cast:
+        losses = loss_of(b)
     loss = sum(losses.values())
     opt.zero_grad(set_to_none=True)
     loss.backward()
@@ -544,10 +581,10 @@ class _Log:
             self.board.close()
 
 
-NOT_RESULT_FIELDS = ("out", "threads", "device", "overwrite")  # what a run's result does not depend on
+NOT_RESULT_FIELDS = ("out", "threads", "device", "overwrite", "compile")  # what a run's result does not depend on
 # Fields added after runs of record were made, with the value those runs had: a run at that
 # value is the run it was before, so its folder resumes and its sweep key does not change.
-ADDED_FIELDS = {"modality": "rgb"}
+ADDED_FIELDS = {"modality": "rgb", "precision": "auto"}
 STATE = "state.pt"  # the full training state at the last evaluation, while a run is unfinished
 RUN_OUTPUTS = ("config.json", "metrics.csv", "metrics.json", "model*.safetensors", "tensorboard", STATE)
 
@@ -646,11 +683,12 @@ def machine(device) -> dict:
     return info
 
 
-def _start(cfg: TrainConfig, ranks, device, net, opt, sched, rng) -> tuple:
+def _start(cfg: TrainConfig, ranks, device, net, opt, sched, rng, precision: str) -> tuple:
     """Rank 0 prepares the run folder; every rank learns whether to resume, and from what."""
     out, resume = _prepare_run_folder(cfg) if ranks.main else (Path(cfg.out), False)
     if ranks.main:
-        (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg) | machine(device), indent=1))
+        record = dataclasses.asdict(cfg) | machine(device) | {"resolved_precision": precision}
+        (out / "config.json").write_text(json.dumps(record, indent=1))
     resume = ranks.broadcast(resume)
     done, progress = _load_state(out, net, opt, sched, rng) if resume else (0, {})
     return out, done, progress
@@ -678,14 +716,20 @@ def run(cfg: TrainConfig) -> dict:
     ceiling = ceilings(train, test, truth_train, truth_test, norm)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    net = MultiTaskNet(cfg.arch, tuple(train), head_norm=cfg.head_norm, modality=cfg.modality).to(device)
+    net = for_device(MultiTaskNet(cfg.arch, tuple(train), head_norm=cfg.head_norm, modality=cfg.modality), device)
+    precision = resolved_precision(cfg.precision, device)
     if ranks.world > 1:
         distributed.global_batchnorm(net)
-    opt, sched = _optimiser(cfg, net)
-    out, done, progress = _start(cfg, ranks, device, net, opt, sched, rng)
+    opt, sched = optimiser(cfg, net)
+    out, done, progress = _start(cfg, ranks, device, net, opt, sched, rng, precision)
     loss_of = distributed.loss_module(net, device, ranks)
-    dev = {task: {k: torch.as_tensor(v) for k, v in arrays.items()} for task, arrays in train.items()}
-    stats = {task: (torch.tensor(n["mean"]), torch.tensor(n["std"])) for task, n in norm.items()}
+    if cfg.compile:
+        loss_of = torch.compile(loss_of)
+    # The training data live on the device, and each batch is gathered there: no loader, no
+    # copy per step (40K grasp patches are 0.5 GB; on a CPU this changes nothing).
+    dev = {task: {k: torch.as_tensor(v).to(device) for k, v in arrays.items()} for task, arrays in train.items()}
+    stats = {task: (torch.tensor(n["mean"], device=device), torch.tensor(n["std"], device=device))
+             for task, n in norm.items()}
     selected: dict = progress.get("selected", {})  # task -> the iteration its validation figure chose
     figures = progress.get("figures", {})
     log = _Log(out, bool(val), resumed_at=done) if ranks.main else None
@@ -694,7 +738,7 @@ def run(cfg: TrainConfig) -> dict:
                mininterval=0.1 if sys.stderr.isatty() else 30, disable=not ranks.main)
     try:
         for it in bar:
-            row = _step(cfg, loss_of, opt, sched, dev, stats, rng, ranks, it)
+            row = train_step(cfg, loss_of, opt, sched, dev, stats, rng, ranks, it, autocast(device, precision))
             if ranks.main and (it % cfg.eval_every == 0 or it == cfg.iters):
                 figures = _evaluation(cfg, out, net, norm, test, val, selected, it, device)
                 row |= figures | {"seconds": time.perf_counter() - start}

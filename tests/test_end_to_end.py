@@ -196,6 +196,23 @@ def test_a_run_made_before_the_modality_existed_is_the_same_run(data, tmp_path, 
     assert json.loads((tmp_path / "config.json").read_text())["modality"] == "rgb"
 
 
+def test_precision_auto_is_fp32_on_a_cpu_and_bf16_autocast_trains_there_too(data, tmp_path):
+    import torch
+    from safetensors.torch import load_file
+
+    args = ["--data", str(data), "--n-grasp", "6", "--n-push", "4", "--n-poke", "4", "--iters", "3", "--batch", "8",
+            "--eval-every", "3", "--threads", "1", "--device", "cpu"]
+    runs = {"auto": [], "fp32": ["--precision", "fp32"], "bf16": ["--precision", "bf16"]}
+    for name, extra in runs.items():
+        assert train([*args, *extra, "--out", str(tmp_path / name)]) == 0
+    w = {name: load_file(str(tmp_path / name / "model.safetensors")) for name in runs}
+    assert all(torch.equal(w["auto"][k], w["fp32"][k]) for k in w["auto"])  # a CPU run is what it was
+    assert not all(torch.equal(w["auto"][k], w["bf16"][k]) for k in w["auto"])  # the autocast ran
+    assert {v.dtype for v in w["bf16"].values() if v.is_floating_point()} == {torch.float32}  # weights stay float32
+    resolved = {n: json.loads((tmp_path / n / "config.json").read_text())["resolved_precision"] for n in runs}
+    assert resolved == {"auto": "fp32", "fp32": "fp32", "bf16": "bf16"}
+
+
 def test_a_diverging_run_ends_in_an_error_line_and_leaves_no_model(data, tmp_path, capsys):
     assert train(["--data", str(data), "--n-grasp", "6", "--iters", "50", "--batch", "4", "--lr", "1e12",
                   "--optimizer", "adam", "--out", str(tmp_path)]) == 2
