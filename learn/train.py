@@ -174,20 +174,21 @@ def read_fields(task: str, modality: str = "rgb") -> list[str]:
                            "poke": (S.IMAGE, S.RESPONSE, S.CONTACT, S.MATERIAL)}[task], *heights]
 
 
-def _network_images(task: str, d: dict, modality: str, where: str) -> dict:
-    """``d`` with each image field as the network reads it: with ``rgbd``, its height stacked on
-    as a fourth channel (and the height fields dropped)."""
+def _load(cfg: TrainConfig, task: str, split: str) -> dict:
+    """The fields training reads of a task's ``split`` shards, each image as the network reads
+    it: with ``--modality rgbd``, its height stacked on as a fourth channel."""
     from pushgrasp.dataset import schema as S
-    from pushgrasp.dataset.reader import DatasetError
+    from pushgrasp.dataset.reader import DatasetError, load_task
     from pushgrasp.learn.model import with_height
 
-    if modality == "rgb":
+    d = load_task(list(cfg.data), task, split, read_fields(task, cfg.modality))
+    if cfg.modality == "rgb":
         return d
-    d = dict(d)
     for key in S.IMAGE_FIELDS[task]:
         if len(d.get(S.height_of(key), ())) != len(d[key]):
-            raise DatasetError(f"not every {task} shard in {where} holds {S.height_of(key)!r}, which --modality "
-                               f"rgbd needs; collect with 'collect --task {task} --modality rgbd' into another --out")
+            raise DatasetError(f"not every {task} shard in {', '.join(cfg.data)} holds {S.height_of(key)!r}, which "
+                               f"--modality rgbd needs; collect with 'collect --task {task} --modality rgbd' into "
+                               f"another --out")
         d[key] = with_height(d[key], d.pop(S.height_of(key)))
     return d
 
@@ -268,7 +269,7 @@ def load_training_data(cfg: TrainConfig) -> tuple[dict, dict, dict]:
     """(train, val, test): task -> arrays. train is drawn to the exact counts of ``cfg`` from the
     objects not held out; val (empty without ``val_share``) holds the held-out objects' rows."""
     from pushgrasp.dataset import schema as S
-    from pushgrasp.dataset.reader import DatasetError, load_task, shard_paths
+    from pushgrasp.dataset.reader import DatasetError, shard_paths
     from pushgrasp.dataset.schema import TASK_IDS
 
     train, val, test = {}, {}, {}
@@ -279,8 +280,7 @@ def load_training_data(cfg: TrainConfig) -> tuple[dict, dict, dict]:
         if not shard_paths(list(cfg.data), task, "train"):
             raise DatasetError(f"no {task}-train-*.h5 shards in {where}; "
                                f"collect them with 'collect --task {task} --n N --out DIR'")
-        raw = _network_images(task, load_task(list(cfg.data), task, "train", read_fields(task, cfg.modality)),
-                              cfg.modality, where)
+        raw = _load(cfg, task, "train")
         full = _targets(task, raw)
         pool = np.arange(len(raw[S.OBJECT_ID]))
         if task == "grasp" and cfg.grasp_success_share:
@@ -304,8 +304,7 @@ def load_training_data(cfg: TrainConfig) -> tuple[dict, dict, dict]:
             log.warning("no %s training object falls in the validation share %s: %s has no validation set",
                         task, cfg.val_share, task)
         if shard_paths(list(cfg.data), task, "test"):
-            t = _targets(task, _network_images(
-                task, load_task(list(cfg.data), task, "test", read_fields(task, cfg.modality)), cfg.modality, where))
+            t = _targets(task, _load(cfg, task, "test"))
             if task == "grasp" and cfg.grasp_success_share:
                 t = _rows(t, rare_successes(t["success"], cfg.grasp_success_share, 1))
             test[task] = _measured(task, t, cfg.push_misses)
