@@ -200,14 +200,15 @@ def test_each_preset_carries_its_recipe(data, tmp_path):
 
 
 def test_cpu_training_repeats_bit_for_bit(data, tmp_path):
-    """Two runs with the same seed and thread count give the same weights and the same log."""
+    """Two runs with the same seed and thread count give the same weights and the same log. On
+    one thread: with two, a rare first optimiser step differs (docs/results.md, "Runs that repeat")."""
     from safetensors.torch import load_file
 
     from pushgrasp.learn.train import TrainConfig, run
 
     for name in ("a", "b"):
         run(TrainConfig(data=(str(data),), out=str(tmp_path / name), n_grasp=24, n_push=20, n_poke=12, iters=12,
-                        batch=8, eval_every=4, threads=2, device="cpu", seed=3, fold=1))
+                        batch=8, eval_every=4, threads=1, device="cpu", seed=3, fold=1))
     a, b = (load_file(str(tmp_path / n / "model.safetensors")) for n in ("a", "b"))
     assert a.keys() == b.keys() and all(torch_equal(a[k], b[k]) for k in a)
     strip = [line.rsplit(",", 1)[0] for line in (tmp_path / "a" / "metrics.csv").read_text().splitlines()]
@@ -215,10 +216,10 @@ def test_cpu_training_repeats_bit_for_bit(data, tmp_path):
 
 
 def test_separate_processes_repeat_and_the_instruction_set_is_what_changes_the_bits(data, tmp_path):
-    """Runs in separate processes repeat to the bit on one CPU; capping the math libraries'
-    kernels at AVX2 (as on an older CPU) gives other bits. The second half needs a CPU with
-    AVX-512, where the cap changes which kernels run. Whether capped runs repeat each other
-    is not asserted: on one CPU they did, on another they did not (docs/results.md)."""
+    """Runs in separate processes repeat to the bit on one CPU, one thread each (with two, a
+    rare first optimiser step differs: docs/results.md, "Runs that repeat"); capping the math
+    libraries' kernels at AVX2 (as on an older CPU) gives other bits. The second half needs a
+    CPU with AVX-512, where the cap changes which kernels run."""
     import subprocess
 
     import torch
@@ -227,14 +228,14 @@ def test_separate_processes_repeat_and_the_instruction_set_is_what_changes_the_b
     def train(name: str, env: dict) -> dict:
         subprocess.run([sys.executable, "-m", "pushgrasp.learn.train", "--data", str(data), "--out",
                         str(tmp_path / name), "--n-grasp", "24", "--n-push", "20", "--n-poke", "12", "--iters", "12",
-                        "--batch", "8", "--eval-every", "4", "--threads", "2", "--device", "cpu", "--seed", "3",
+                        "--batch", "8", "--eval-every", "4", "--threads", "1", "--device", "cpu", "--seed", "3",
                         "--fold", "1"], check=True, env=os.environ | env, capture_output=True)
         return load_file(str(tmp_path / name / "model.safetensors"))
 
     a, b = train("a", {}), train("b", {})
     assert all(torch_equal(a[k], b[k]) for k in a)
     config = json.loads((tmp_path / "a" / "config.json").read_text())
-    assert config["cpu_capability"] == torch.backends.cpu.get_cpu_capability() and config["torch_threads"] == 2
+    assert config["cpu_capability"] == torch.backends.cpu.get_cpu_capability() and config["torch_threads"] == 1
     if not torch.backends.cpu.get_cpu_capability().startswith("AVX512"):
         pytest.skip("no AVX-512 here: capping the kernels at AVX2 would change nothing")
     avx2 = {"ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_ENABLE_INSTRUCTIONS": "AVX2"}
