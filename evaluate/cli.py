@@ -64,6 +64,9 @@ class EvalConfig:
     workers: int = 1
     """Processes the episodes are spread over (one torch thread each when more than 1); with
     --backend ray and no --address, the CPUs of the local Ray instance. Does not change the results."""
+    threads: int = 0
+    """torch's CPU threads in each process; 0: torch's default with one worker, 1 with more.
+    The thread count moves the model's scores in their last bits (docs/results.md, "Runs that repeat")."""
     backend: str = "local"
     """local (processes on this machine) or ray (each episode a Ray task; the cluster extra)."""
     address: str | None = None
@@ -77,6 +80,8 @@ class EvalConfig:
             raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
         if self.candidates is not None and self.candidates < 1:
             raise ValueError(f"--candidates must be >= 1, got {self.candidates}")
+        if self.threads < 0:
+            raise ValueError(f"--threads must be >= 0 (0 = torch's default), got {self.threads}")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
         from pushgrasp.backends import check
@@ -114,10 +119,10 @@ def _prepare(cfg: EvalConfig, task: str) -> None:
     from pushgrasp.evaluate import rollouts
     from pushgrasp.learn import checkpoint
 
-    if cfg.workers > 1 or cfg.backend == "ray":  # one core per worker
+    if cfg.threads or cfg.workers > 1 or cfg.backend == "ray":  # by default one core per worker
         import torch
 
-        torch.set_num_threads(1)
+        torch.set_num_threads(cfg.threads or 1)
     net, norm = checkpoint.load(cfg.checkpoint)
     eps = rollouts.EvalEpisodes(load_objects(cfg.objects).split(cfg.split), cfg.seed, task)
     if task == "poke":
@@ -170,7 +175,7 @@ def _key(cfg: EvalConfig) -> str:
     from pushgrasp.learn.checkpoint import checkpoint_path
 
     fields = {k: v for k, v in dataclasses.asdict(cfg).items()
-              if k not in ("out", "episodes", "rollout_images", "workers", "backend", "address")}
+              if k not in ("out", "episodes", "rollout_images", "workers", "threads", "backend", "address")}
     h = hashlib.sha256(json.dumps(fields, sort_keys=True, default=str).encode())
     h.update(checkpoint_path(cfg.checkpoint).read_bytes())
     return h.hexdigest()[:16]

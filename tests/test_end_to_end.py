@@ -271,13 +271,17 @@ def test_a_killed_run_resumes_to_the_same_weights(data, tmp_path):
 
 
 def test_a_killed_evaluation_resumes_to_the_same_figures(run_dir, tmp_path):
+    """On one thread, in processes of their own: with two, a model's scores do not always repeat
+    in their last bits under load (docs/results.md, "Runs that repeat")."""
     import signal
     import subprocess
     import sys
     import time
 
-    args = ["--checkpoint", str(run_dir), "--task", "grasp", "--episodes", "30", "--rollout-images", "1"]
-    assert evaluate([*args, "--out", str(tmp_path / "whole")]) == 0
+    args = ["--checkpoint", str(run_dir), "--task", "grasp", "--episodes", "30", "--rollout-images", "1",
+            "--threads", "1"]
+    subprocess.run([sys.executable, "-m", "pushgrasp.evaluate.cli", *args, "--out", str(tmp_path / "whole")],
+                   check=True, capture_output=True)
     cut = tmp_path / "cut"
     proc = subprocess.Popen([sys.executable, "-m", "pushgrasp.evaluate.cli", *args, "--out", str(cut)],
                             stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
@@ -288,7 +292,8 @@ def test_a_killed_evaluation_resumes_to_the_same_figures(run_dir, tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (cut / "results.json").exists()
-    assert evaluate([*args, "--out", str(cut)]) == 0
+    subprocess.run([sys.executable, "-m", "pushgrasp.evaluate.cli", *args, "--out", str(cut)], check=True,
+                   capture_output=True)
     assert json.loads((cut / "results.json").read_text()) == json.loads((tmp_path / "whole/results.json").read_text())
     assert (cut / "episodes.csv").read_text() == (tmp_path / "whole/episodes.csv").read_text()
     assert not progress.exists()
