@@ -510,7 +510,7 @@ def for_device(net, device):
 
 
 def train_step(cfg: TrainConfig, loss_of, opt, sched, dev: dict, stats: dict, rng, ranks, it: int,
-          cast) -> dict:
+               cast) -> dict:
     """One iteration: a batch of every task (this rank's share of the global one), the joint
     loss under ``cast`` (``autocast``), one optimiser step; the log row (losses averaged over the ranks)."""
     import torch

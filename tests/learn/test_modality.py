@@ -16,7 +16,7 @@ from pushgrasp.learn.checkpoint import load, save
 from pushgrasp.learn.model import MultiTaskNet, with_height
 from pushgrasp.learn.policy import GraspChooser
 from pushgrasp.learn.train import TrainConfig, load_training_data
-from tests.learn.test_policy import _overhead
+from tests.learn.conftest import overhead
 
 COUNTS = {"grasp": 12, "push": 8, "poke": 8}
 
@@ -58,7 +58,7 @@ def test_the_height_crop_is_in_whole_millimetres_and_clipped():
     height = np.zeros((100, 100))
     height[:, 50:] = 0.0424  # right half of the frame: 42.4 mm
     height[:32, :] = 0.5  # a strip far above the clip, at the top of the window
-    obs = _overhead(height)
+    obs = overhead(height)
     h = crop_height(obs.camera, obs.height, np.array([0.0, 0.0]), 0.2)
     assert h.dtype == np.uint8 and h.shape == (S.IMAGE_SIZE, S.IMAGE_SIZE)
     assert h[32, 60] == 42 and h[32, 4] == 0  # image right is table +x, as in the RGB crop
@@ -93,10 +93,8 @@ def test_training_stacks_the_height_and_refuses_data_without_it(folders, tmp_pat
                                        n_grasp=10, modality="rgbd"))
 
 
-def test_the_chooser_crops_the_height_it_was_trained_on():
-    height = np.zeros((120, 160))
-    height[50:70, 30:130] = 0.05
-    obs = _overhead(height)
+def test_the_chooser_crops_the_height_it_was_trained_on(bar):
+    obs = bar
     seen = []
 
     class Recorder(MultiTaskNet):

@@ -2,8 +2,6 @@ import numpy as np
 import pytest
 import torch
 
-from pushgrasp.envs.camera import Camera
-from pushgrasp.episodes.scene import Observation
 from pushgrasp.learn import augment, policy
 from pushgrasp.learn.model import MultiTaskNet, to_tensor
 from pushgrasp.learn.policy import AXIS_STEPS, GraspChooser, axis_points, grasp_logits
@@ -40,21 +38,6 @@ def test_symmetric_score_follows_the_grasp_through_each_transform(net, g):
 def test_chooser_needs_a_grasp_head():
     with pytest.raises(ValueError, match="no grasp head"):
         GraspChooser(MultiTaskNet("small", ("push",)))
-
-
-def _overhead(height: np.ndarray) -> Observation:
-    """An observation from a camera 1 m above the table looking straight down."""
-    h, w = height.shape
-    cam = Camera(K=np.array([[200.0, 0, w / 2], [0, 200.0, h / 2], [0, 0, 1]]), R=np.eye(3),
-                 t=np.array([0.0, 0.0, 1.0]), width=w, height=h)
-    return Observation(rgb=np.zeros((h, w, 3), np.uint8), height=height, camera=cam)
-
-
-@pytest.fixture
-def bar() -> Observation:
-    height = np.zeros((120, 160))
-    height[50:70, 30:130] = 0.05  # a bar 100 px long along the image's x, 20 px wide
-    return _overhead(height)
 
 
 def test_axis_points_lie_on_the_silhouettes_axes(bar):
