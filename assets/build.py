@@ -73,6 +73,9 @@ class BuildConfig:
     """Number of procedural objects (procedural only)."""
     seed: int = 0
     """Seed of shapes, sizes, materials and (imports) splits."""
+    families: str = "classic"
+    """Procedural shape families: 'classic' (the shipped set's eight), 'extended' (all of
+    ``assets.procedural.FAMILIES``) or a comma-separated list of them."""
     workers: int = 0
     """Parallel CoACD processes; 0 = one per core."""
     cache: str = str(DEFAULT_CACHE)
@@ -88,6 +91,7 @@ class BuildConfig:
             raise ValueError(f"--n must be >= 1 for a procedural build, got {self.n}")
         if self.source != "procedural" and not Path(self.source).is_dir():
             raise ValueError(f"--source {self.source!r} is neither 'procedural' nor a folder")
+        procedural.family_names(self.families)  # raises, naming the known families
         if self.workers < 0:
             raise ValueError(f"--workers must be >= 0 (0 = one per core), got {self.workers}")
         if not 0.0 <= self.test_fraction <= 1.0:
@@ -202,7 +206,7 @@ def _build_one(job: dict) -> dict:
     cfg: BuildConfig = job["cfg"]
     rng = np.random.default_rng(job["seed"])
     if job["path"] is None:
-        mesh, info = procedural.make_object(rng)
+        mesh, info = procedural.make_object(rng, families=procedural.family_names(cfg.families))
         source, scale = f"procedural:{info['family']}", 1.0
     else:
         try:
@@ -263,6 +267,8 @@ def recorded_config(cfg: BuildConfig) -> dict:
     d = json.loads(json.dumps(dataclasses.asdict(cfg)))
     for k in ("out", "cache", "workers"):
         d.pop(k)
+    if cfg.families == "classic" or cfg.source != "procedural":
+        d.pop("families")  # as recorded before other families existed
     if cfg.source != "procedural":
         d["source"] = Path(cfg.source).resolve().name
     return d

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from pushgrasp.assets import build
+from pushgrasp.assets import build, procedural
 from pushgrasp.assets.index import load_objects
 from pushgrasp.envs.workcell import Workcell
 
@@ -48,6 +48,50 @@ def test_second_build_decomposes_nothing(tmp_path):
     _, second = _build(tmp_path, source="procedural", n=2, seed=1)
     assert first["decomposed"] == 2
     assert second["decomposed"] == 0 and second["cached"] == 2
+
+
+def test_the_default_families_draw_the_shipped_set_again():
+    """Adding families must not change what a seed draws: the first shipped objects come out of
+    make_object with their recorded family and extent."""
+    seeds = np.random.SeedSequence(0).spawn(100)
+    for obj in SHIPPED.objects[:12]:
+        i = int(obj.object_id.split("_")[1])
+        mesh, info = procedural.make_object(np.random.default_rng(seeds[i]))
+        assert obj.source == f"procedural:{info['family']}"
+        assert float(np.max(mesh.extents)) == pytest.approx(obj.extent, abs=1e-9)
+
+
+@pytest.mark.parametrize("family", [f for f in procedural.FAMILIES if f not in procedural.CLASSIC])
+def test_new_family_is_one_watertight_body_in_the_size_range(family):
+    for seed in range(8):
+        mesh, info = procedural.make_object(np.random.default_rng(seed), family=family)
+        assert mesh.is_watertight and mesh.volume > 0 and mesh.body_count == 1
+        assert procedural.MIN_EXTENT <= float(np.max(mesh.extents)) <= procedural.MAX_EXTENT + 1e-9
+        assert mesh.bounds[0][2] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_an_extended_build_settles_and_records_its_families(tmp_path):
+    """Every object of a build over the new families comes to rest on the table, and the index
+    records which families drew them (a classic build records none, as before they existed)."""
+    new = ",".join(f for f in procedural.FAMILIES if f not in procedural.CLASSIC)
+    cfg, summary = _build(tmp_path, source="procedural", n=7, seed=5, families=new)
+    index = json.loads((tmp_path / "out/objects.json").read_text())
+    assert index["config"]["families"] == new
+    assert {o["source"].split(":")[1] for o in index["objects"]} <= set(new.split(","))
+    for obj in load_objects(cfg.out).objects:
+        cell = Workcell(obj)
+        cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.0), settle=1.5)
+        p0 = cell.object_pose()
+        cell.run(0.5)
+        assert all(w.number == 0 for w in cell.data.warning)
+        assert np.linalg.norm(cell.object_pose()[:3] - p0[:3]) < 0.002, obj.source
+    assert "families" not in build.recorded_config(build.BuildConfig(source="procedural", out="x"))
+
+
+def test_an_unknown_family_is_refused_by_name(tmp_path, capsys):
+    assert build.main(["--source", "procedural", "--families", "cup,teapot", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "teapot" in err and "extended" in err and not (tmp_path / "o").exists()
 
 
 def test_import_skips_bad_files_and_names_them(tmp_path):
