@@ -55,7 +55,13 @@ def main() -> None:
     for kv in a.set:
         key, value = kv.split("=", 1)
         kind = type(getattr(other, key))
-        other = dataclasses.replace(other, **{key: (value == "True") if kind is bool else kind(value)})
+        if value == "None":
+            parsed = None
+        elif kind is bool:
+            parsed = value == "True"
+        else:
+            parsed = float(value) if kind is type(None) else kind(value)
+        other = dataclasses.replace(other, **{key: parsed})
     objects = load_objects(None).split("train")
     cells = WorkcellCache()
     policy = make("grasp", "random")

@@ -80,11 +80,12 @@ def yaw_of(quat: np.ndarray) -> float:
 
 
 def _descend_to(cell: Workcell, x: float, y: float, z: float, yaw: float, duration: float,
-                site: str = "tcp", straight: bool = False, catch_up: float = 0.06) -> np.ndarray:
-    """Place the arm above (x, y) at APPROACH_Z and move ``site`` down to z: between the two
-    end postures in joint space, or on a vertical line in the table frame when ``straight``
-    (the gripper then sweeps only the column above its footprint)."""
-    top = np.array([x, y, APPROACH_Z + (0 if site == "tcp" else -TCP_TO_TIP)])
+                site: str = "tcp", straight: bool = False, catch_up: float = 0.06,
+                top_z: float = APPROACH_Z) -> np.ndarray:
+    """Place the arm above (x, y) with the tcp at ``top_z`` and move ``site`` down to z:
+    between the two end postures in joint space, or on a vertical line in the table frame
+    when ``straight`` (the gripper then sweeps only the column above its footprint)."""
+    top = np.array([x, y, top_z + (0 if site == "tcp" else -TCP_TO_TIP)])
     flip = site == "tcp"  # the tcp is symmetric between the fingers; the probe is not
     q_top = cell.solve_ik(top, yaw, site=site, flip=flip)
     cell.set_arm(q_top)
@@ -118,6 +119,16 @@ class GraspSchedule:
     """End each phase when it has done its work: the settle when the object is at rest, the
     close when the fingers stop, and the grasp itself when the fingers met on closing
     (nothing lies between them, so nothing can be lifted: "closed on nothing")."""
+    clearance: float | None = None
+    """Start the descent with the fingertips this far (m) above the object's top, not at
+    APPROACH_Z, and shorten it to keep its speed (None: always from APPROACH_Z)."""
+
+    def descent(self, cell: Workcell, bottom: float) -> tuple[float, float]:
+        """(tcp height the descent starts at, its duration s) for a descent to ``bottom``."""
+        if self.clearance is None:
+            return APPROACH_Z, self.descend
+        top = min(APPROACH_Z, max(bottom, cell.object_height() + self.clearance + TCP_TO_TIP))
+        return top, self.descend * (top - bottom) / (APPROACH_Z - bottom)
 
     def settle_phases(self) -> tuple[float, float]:
         """(s the object is left after the drop, s more at most until it is at rest)."""
@@ -163,8 +174,9 @@ def grasp(cell: Workcell, x: float, y: float, theta: float,
     """
     z0 = cell.object_pose()[2]
     cell.gripper(cell.finger_open, duration=0.0)
-    q = _descend_to(cell, x, y, GRASP_TIP_Z + TCP_TO_TIP, theta, duration=schedule.descend,
-                    catch_up=schedule.catch_up)
+    top, descend = schedule.descent(cell, GRASP_TIP_Z + TCP_TO_TIP)
+    q = _descend_to(cell, x, y, GRASP_TIP_Z + TCP_TO_TIP, theta, duration=descend,
+                    catch_up=schedule.catch_up, top_z=top)
     _close(cell, schedule)
     if schedule.early and cell.finger_opening() < CLOSED_FULLY:  # nothing between the pads
         outcome = _grasp_outcome(cell, z0)
