@@ -1,8 +1,10 @@
+import dataclasses
+
 import mujoco
 import numpy as np
 import pytest
 
-from pushgrasp.envs.primitives import GRASP_TIP_Z, SCHEDULES, grasp, push
+from pushgrasp.envs.primitives import APPROACH_Z, GRASP_TIP_Z, SCHEDULES, grasp, push
 from pushgrasp.envs.workcell import TCP_TO_TIP, IKError, Workcell
 
 CORNERS = [(-0.2, -0.2), (-0.2, 0.2), (0.2, -0.2), (0.2, 0.2), (0.0, 0.0)]
@@ -83,6 +85,27 @@ def test_the_short_schedule_lifts_the_box_and_ends_an_empty_grasp_before_the_lif
     lift_and_hold = cell.ticks(long.lift) + cell.ticks(long.hold)
     assert steps["short"][0] <= steps["long"][0]  # the close may end sooner; the lift and hold are as long
     assert steps["short"][1] <= steps["long"][1] - lift_and_hold  # no lift when the fingers met
+
+
+def test_a_descent_with_clearance_starts_above_the_object_at_the_same_speed(box):
+    """The clearance schedule's descent starts that far above the object's top and is
+    shortened in proportion; the grasp still lifts the box, in fewer steps."""
+    cell = Workcell(box)
+    cell.reset(np.random.default_rng(0), pose=(0.05, 0.05, 0.0))
+    bottom = GRASP_TIP_Z + TCP_TO_TIP
+    long = SCHEDULES["long"]
+    near = dataclasses.replace(long, clearance=0.01)
+    assert long.descent(cell, bottom) == (APPROACH_Z, long.descend)
+    top, duration = near.descent(cell, bottom)
+    assert top == pytest.approx(cell.object_height() + 0.01 + TCP_TO_TIP) and top < APPROACH_Z
+    assert duration / (top - bottom) == pytest.approx(long.descend / (APPROACH_Z - bottom))
+    steps = []
+    for schedule in (long, near):
+        cell.reset(np.random.default_rng(0), pose=(0.05, 0.05, 0.0))
+        n0 = cell.n_steps
+        assert grasp(cell, 0.05, 0.05, 0.0, schedule).reason == "held"
+        steps.append(cell.n_steps - n0)
+    assert steps[0] - steps[1] == pytest.approx(cell.ticks(long.descend) - cell.ticks(duration), abs=2 * cell.control_steps)
 
 
 def test_touch_reads_squeeze_force(box):
