@@ -46,6 +46,13 @@ def probe_stiffness(material: dict) -> float:
     return MATERIALS[name]["stiffness"]
 
 
+def draw_colour(rng: np.random.Generator, name: str) -> list[float]:
+    """An RGB colour (0..1, 3 decimals) of material class ``name``'s colour family."""
+    spec = MATERIALS[name]
+    rgb = np.clip(np.asarray(spec["rgb"]) + rng.uniform(-spec["spread"], spec["spread"], 3), 0, 1)
+    return [round(float(c), 3) for c in rgb]
+
+
 def draw_material(rng: np.random.Generator, name: str | None = None) -> dict:
     """Draw a material of class ``name`` (or of a uniformly drawn class).
 
@@ -58,12 +65,12 @@ def draw_material(rng: np.random.Generator, name: str | None = None) -> dict:
     if name not in MATERIALS:
         raise ValueError(f"unknown material {name!r}; choose one of {sorted(MATERIALS)}")
     spec = MATERIALS[name]
-    rgb = np.clip(np.asarray(spec["rgb"]) + rng.uniform(-spec["spread"], spec["spread"], 3), 0, 1)
+    rgb = draw_colour(rng, name)
     return {
         "name": name,
         "density": spec["density"],
         "friction": spec["friction"],
         "solref": [spec["timeconst"], 1.0],
         "solimp": list(spec["solimp"]),
-        "rgba": [round(float(c), 3) for c in rgb] + [1.0],
+        "rgba": rgb + [1.0],
     }

@@ -63,6 +63,11 @@ class CollectConfig:
     modality: str = "rgb"
     """rgb (the paper's images) or rgbd: each image also stored with the height the camera sees
     in its window (docs/dataset-format.md), for train-mtl --modality rgbd. Changes no episode."""
+    appearance: str = "fixed"
+    """fixed (the scene as scene.xml and the object set made it) or random: the table's colour,
+    the lights and the object's colour within its material's range drawn for each episode,
+    from a stream of its seed of their own (``envs.appearance``). Changes no episode, only
+    how it looks."""
     schedule: str = "long"
     """Grasp only: how long each phase of a grasp runs: long (every grasp the whole lift and
     hold, as every dataset so far) or short (fewer physics steps; see docs/benchmarks.md for
@@ -85,10 +90,13 @@ class CollectConfig:
             raise ValueError(f"--workers must be >= 0 (0 = one per core), got {self.workers}")
         if self.shard_size < 1:
             raise ValueError(f"--shard-size must be at least 1, got {self.shard_size}")
+        from pushgrasp.envs.appearance import APPEARANCES
         from pushgrasp.envs.primitives import SCHEDULES
 
         if self.modality not in MODALITIES:
             raise ValueError(f"--modality must be one of {', '.join(MODALITIES)}, got {self.modality!r}")
+        if self.appearance not in APPEARANCES:
+            raise ValueError(f"--appearance must be one of {', '.join(APPEARANCES)}, got {self.appearance!r}")
         if self.schedule not in SCHEDULES:
             raise ValueError(f"--schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
         if self.schedule != "long" and self.task != "grasp":
@@ -112,7 +120,7 @@ class CollectConfig:
         from pushgrasp.dataset.schema import FORMAT_VERSION
 
         d["format_version"] = FORMAT_VERSION  # shards of another version are never resumed into
-        for key, first in (("schedule", "long"), ("modality", "rgb")):  # recorded only when not what every
+        for key, first in (("schedule", "long"), ("modality", "rgb"), ("appearance", "fixed")):  # recorded only when not what every
             if d[key] == first:  # earlier dataset was made with, so that their folders still resume
                 d.pop(key)
         if self.model is not None:  # the weights decide the data, wherever the file lies
@@ -159,6 +167,7 @@ def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
     cfg, index, out, fields = args
     from pushgrasp.dataset import schema as S
     from pushgrasp.dataset.writer import ShardWriter
+    from pushgrasp.envs.appearance import episode_appearance
     from pushgrasp.episodes.tasks import EPISODES, Discard, episode_seed
 
     objects = _WORKER["objects"]
@@ -177,6 +186,8 @@ def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
         cell = _cell(obj)
         s0, n0 = cell.step_seconds, cell.n_steps
         try:
+            if cfg.appearance == "random":
+                cell.set_appearance(episode_appearance(seed, obj.material))
             row = EPISODES[cfg.task](cell, rng, _WORKER["policy"], cfg.save_images, **_WORKER["episode_args"])
         except Discard as err:
             discarded[str(err)] += 1

@@ -27,6 +27,7 @@ import numpy as np
 
 from pushgrasp.assets.index import ObjectEntry
 from pushgrasp.assets.materials import probe_stiffness
+from pushgrasp.envs.appearance import Appearance
 from pushgrasp.envs.camera import Camera
 from pushgrasp.envs.render import OffscreenRenderer
 
@@ -179,6 +180,10 @@ class Workcell:
         self.object_qpos = m.jnt_qposadr[m.joint("object").id] if obj is not None else -1
         self.object_geoms = {g for g in range(m.ngeom) if m.geom_bodyid[g] == self.object_body}
         self.table_geom = m.geom("table").id
+        self.object_visual = m.geom("object_visual").id if obj is not None else -1
+        self._light = m.light("top").id
+        self._fixed_look = (m.geom_rgba.copy(), m.light_diffuse.copy(), m.light_dir.copy(),
+                            m.vis.headlight.ambient.copy(), m.vis.headlight.diffuse.copy())
         finger = m.jnt_range[m.joint(FINGER_JOINTS[0]).id]
         self.finger_closed, self.finger_open = float(finger[0]), float(finger[1])  # m, from the centre line
         self.control_steps = self.ticks(CONTROL_TICK)
@@ -422,6 +427,25 @@ class Workcell:
             q = self.solve_ik(np.asarray(start) + s * (np.asarray(end) - start), yaw, seed=q, site=site, flip=flip)
             qs.append(q)
         return np.array(qs)
+
+    def set_appearance(self, look: Appearance) -> None:
+        """Draw the scene with ``look`` from now on (``envs.appearance``; FIXED restores it)."""
+        m = self.model
+        rgba, diffuse, direction, ambient, head = self._fixed_look
+        m.geom_rgba[:] = rgba
+        m.light_diffuse[:], m.light_dir[:] = diffuse, direction
+        m.vis.headlight.ambient[:], m.vis.headlight.diffuse[:] = ambient, head
+        if look.table_rgb is not None:
+            m.geom_rgba[self.table_geom, :3] = look.table_rgb
+        if look.light_diffuse is not None:
+            m.light_diffuse[self._light] = look.light_diffuse
+            m.light_dir[self._light] = look.light_dir
+        if look.ambient is not None:
+            m.vis.headlight.ambient[:], m.vis.headlight.diffuse[:] = look.ambient, look.headlight
+        if look.object_rgb is not None and self.object_visual >= 0:
+            m.geom_rgba[self.object_visual, :3] = look.object_rgb
+        mujoco.mj_kinematics(m, self.data)  # the light's direction in the world
+        self._frame = None  # the kept frame was drawn with the old look
 
     # ------------------------------------------------------------------ camera
     @property

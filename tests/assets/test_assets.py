@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from pushgrasp.assets import build, procedural
+from pushgrasp.assets import build, materials, procedural
 from pushgrasp.assets.index import load_objects
 from pushgrasp.envs.workcell import Workcell
 
@@ -52,13 +52,15 @@ def test_second_build_decomposes_nothing(tmp_path):
 
 def test_the_default_families_draw_the_shipped_set_again():
     """Adding families must not change what a seed draws: the first shipped objects come out of
-    make_object with their recorded family and extent."""
+    make_object with their recorded family and extent, and their material after it."""
     seeds = np.random.SeedSequence(0).spawn(100)
     for obj in SHIPPED.objects[:12]:
         i = int(obj.object_id.split("_")[1])
-        mesh, info = procedural.make_object(np.random.default_rng(seeds[i]))
+        rng = np.random.default_rng(seeds[i])
+        mesh, info = procedural.make_object(rng)
         assert obj.source == f"procedural:{info['family']}"
         assert float(np.max(mesh.extents)) == pytest.approx(obj.extent, abs=1e-9)
+        assert materials.draw_material(rng) == obj.material  # as build-assets draws it next
 
 
 @pytest.mark.parametrize("family", [f for f in procedural.FAMILIES if f not in procedural.CLASSIC])

@@ -324,3 +324,35 @@ def test_the_short_grasp_schedule_takes_fewer_steps_and_is_recorded(tmp_path):
         _collect(tmp_path / "long", "grasp", n=6, schedule="short")
     with pytest.raises(ValueError, match="does not apply to --task push"):
         CollectConfig(task="push", n=2, schedule="short")
+
+
+@pytest.mark.parametrize("task", S.TASKS)
+def test_random_appearance_changes_the_images_and_nothing_else(tmp_path, task):
+    """--appearance random draws its looks from a stream of their own: the same episodes, every
+    field to the bit but the images, which differ; and the choice is recorded."""
+    fixed = _collect(tmp_path / "fixed", task, n=4)
+    drawn = _collect(tmp_path / "random", task, n=4, appearance="random")
+    a, b = load_task([tmp_path / "fixed"], task, "train"), load_task([tmp_path / "random"], task, "train")
+    images = set(S.IMAGE_FIELDS[task])
+    assert set(a) == set(b) and len(a[S.OBJECT_ID]) > 0
+    for key in set(a) - images:
+        assert np.array_equal(a[key], b[key]), key
+    for key in images:
+        assert all(not np.array_equal(x, y) for x, y in zip(a[key], b[key], strict=True)), key
+    assert "appearance" not in fixed["config"] and drawn["config"]["appearance"] == "random"
+
+
+def test_the_fixed_look_comes_back_to_the_bit(box):
+    from pushgrasp.envs.appearance import FIXED, draw_appearance
+    from pushgrasp.envs.workcell import Workcell
+
+    cell = Workcell(box)
+    frames = []
+    for look in (None, draw_appearance(np.random.default_rng(3), box.material), FIXED):
+        if look is not None:  # the first frame: the look the workcell was built with
+            cell.set_appearance(look)
+        cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.0))
+        frames.append(cell.render_rgb())
+    assert not np.array_equal(frames[0], frames[1]) and np.array_equal(frames[0], frames[2])
+    with pytest.raises(ValueError, match="--appearance must be one of"):
+        CollectConfig(task="grasp", n=1, appearance="sunset")
