@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
 import json
 import logging
 import multiprocessing
@@ -19,6 +20,7 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -47,8 +49,13 @@ class CollectConfig:
     """Processes; 0 = one per core. With --backend ray: the CPUs of the local Ray instance
     started when there is no --address. Does not change the data."""
     backend: str = "local"
-    """local (processes on this machine) or ray (each shard a Ray task; the cluster extra).
-    Does not change the data."""
+    """local (processes on this machine), ray (each shard a Ray task; the cluster extra) or
+    warp (episodes in --worlds MuJoCo Warp worlds at once; the gpu extra). local and ray do
+    not change the data; warp's physics is float32, so it is recorded with the data."""
+    worlds: int = 64
+    """With --backend warp: how many worlds step together (each holds one episode)."""
+    device: str | None = None
+    """With --backend warp: the Warp device (cpu, cuda:0); default Warp's own (a GPU if any)."""
     address: str | None = None
     """With --backend ray: the cluster to join (auto, HOST:6379 or ray://HOST:10001); every node
     must see --out and --objects at the same path."""
@@ -103,6 +110,17 @@ class CollectConfig:
             raise ValueError(f"--schedule times grasps; it does not apply to --task {self.task}")
         if self.model is not None and self.task != "grasp":
             raise ValueError(f"--model chooses grasps; it does not apply to --task {self.task}")
+        if self.backend == "warp":
+            from pushgrasp.envs.batched import check_warp
+
+            check_warp()
+            if self.worlds < 1:
+                raise ValueError(f"--worlds must be at least 1, got {self.worlds}")
+            if self.workers:
+                raise ValueError("--workers sets processes; --backend warp runs one process of --worlds worlds")
+            if self.address is not None:
+                raise ValueError("--address names a Ray cluster; use it with --backend ray")
+            return
         from pushgrasp.backends import check
 
         check(self.backend, self.address)
@@ -114,8 +132,10 @@ class CollectConfig:
         from pushgrasp.assets.index import load_objects
 
         d = dataclasses.asdict(self)
-        for k in ("n", "out", "workers", "backend", "address", "overwrite"):  # n: a larger --n extends the same episodes
+        for k in ("n", "out", "workers", "address", "overwrite", "worlds", "device"):  # n: a larger --n extends the same episodes
             d.pop(k)
+        if d["backend"] != "warp":  # the other backends run the same C MuJoCo: the same data
+            d.pop("backend")
         d["objects"] = load_objects(self.objects).index_hash
         from pushgrasp.dataset.schema import FORMAT_VERSION
 
@@ -163,49 +183,109 @@ def _cell(obj):
     return _WORKER["cells"].get(obj)
 
 
-def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
-    cfg, index, out, fields = args
+def _draw_episode(cfg: CollectConfig, i: int):
+    """Episode ``i``'s seed, generator and object: what decides it before any workcell exists."""
+    from pushgrasp.episodes.tasks import episode_seed
+
+    seed = episode_seed(cfg.seed, cfg.task, i)
+    rng = np.random.default_rng(seed)
+    objects = _WORKER["objects"]
+    return seed, rng, int(rng.integers(len(objects)))
+
+
+def _episode(cfg: CollectConfig, i: int, seed: int, rng: np.random.Generator, cell) -> dict:
+    """Run episode ``i`` on ``cell`` (a workcell of its object): its row. Raises Discard."""
+    from pushgrasp.dataset import schema as S
+    from pushgrasp.envs.appearance import episode_appearance
+    from pushgrasp.episodes.tasks import EPISODES
+
+    if cfg.appearance == "random":
+        cell.set_appearance(episode_appearance(seed, cell.obj.material))
+    row = EPISODES[cfg.task](cell, rng, _WORKER["policy"], cfg.save_images, **_WORKER["episode_args"])
+    row[S.EPISODE_SEED] = np.int64(seed)
+    row[S.EPISODE_INDEX] = np.int64(i)
+    return row
+
+
+def _write_shard(cfg: CollectConfig, index: int, out: str, fields: dict, outcomes: list, stats: dict) -> dict:
+    """Write shard ``index`` from its episodes' outcomes in episode order (a row, or the Discard
+    that ended the episode); ``stats`` adds the time and physics figures. Returns its stats."""
     from pushgrasp.dataset import schema as S
     from pushgrasp.dataset.writer import ShardWriter
-    from pushgrasp.envs.appearance import episode_appearance
-    from pushgrasp.episodes.tasks import EPISODES, Discard, episode_seed
 
-    objects = _WORKER["objects"]
     first = index * cfg.shard_size
-    last = min(first + cfg.shard_size, cfg.n)
-    discarded: collections.Counter = collections.Counter()
-    successes = 0
-    step_s = 0.0
-    steps = 0
     writer = ShardWriter(Path(out), cfg.task, cfg.split, index, {})
-    t0 = time.perf_counter()
-    for i in range(first, last):
-        seed = episode_seed(cfg.seed, cfg.task, i)
-        rng = np.random.default_rng(seed)
-        obj = objects[int(rng.integers(len(objects)))]
-        cell = _cell(obj)
-        s0, n0 = cell.step_seconds, cell.n_steps
-        try:
-            if cfg.appearance == "random":
-                cell.set_appearance(episode_appearance(seed, obj.material))
-            row = EPISODES[cfg.task](cell, rng, _WORKER["policy"], cfg.save_images, **_WORKER["episode_args"])
-        except Discard as err:
-            discarded[str(err)] += 1
-            continue
-        finally:
-            step_s += cell.step_seconds - s0
-            steps += cell.n_steps - n0
-        row[S.EPISODE_SEED] = np.int64(seed)
-        row[S.EPISODE_INDEX] = np.int64(i)
-        successes += int(row.get(S.SUCCESS, 0))
-        writer.add(row)
-    stats = {"episodes": last - first, "rows": len(writer.rows), "successes": successes,
-             "discarded": dict(discarded), "seconds": time.perf_counter() - t0,
-             "step_seconds": step_s, "physics_steps": steps}
+    discarded: collections.Counter = collections.Counter()
+    for outcome in outcomes:
+        if isinstance(outcome, Exception):
+            discarded[str(outcome)] += 1
+        else:
+            writer.add(outcome)
+    stats = {"episodes": len(outcomes), "rows": len(writer.rows),
+             "successes": sum(int(r.get(S.SUCCESS, 0)) for r in writer.rows), "discarded": dict(discarded), **stats}
     inputs = {"object_index_hash": fields["objects"], **_WORKER["identity"]}
     writer.attrs = {S.ATTR_CONFIG: fields, S.ATTR_STATS: stats, S.ATTR_FIRST_EPISODE: first, S.ATTR_INPUTS: inputs}
     writer.finalize()
     return {"shard": writer.path.name, **stats}
+
+
+def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
+    cfg, index, out, fields = args
+    from pushgrasp.episodes.tasks import Discard
+
+    first = index * cfg.shard_size
+    outcomes, step_s, steps = [], 0.0, 0
+    t0 = time.perf_counter()
+    for i in range(first, first + _expected_episodes(cfg, index)):
+        seed, rng, k = _draw_episode(cfg, i)
+        cell = _cell(_WORKER["objects"][k])
+        s0, n0 = cell.step_seconds, cell.n_steps
+        try:
+            outcomes.append(_episode(cfg, i, seed, rng, cell))
+        except Discard as err:
+            outcomes.append(err)
+        finally:
+            step_s += cell.step_seconds - s0
+            steps += cell.n_steps - n0
+    return _write_shard(cfg, index, out, fields, outcomes,
+                        {"seconds": time.perf_counter() - t0, "step_seconds": step_s, "physics_steps": steps})
+
+
+def _run_shards_in_worlds(cfg: CollectConfig, todo: list[int], out: str, fields: dict) -> Iterator[dict]:
+    """--backend warp: every episode of the shards ``todo`` in ``cfg.worlds`` MuJoCo Warp worlds at
+    once, each shard written when its last episode ends. The same episodes, rows and shards as
+    the other backends, from float32 physics."""
+    from pushgrasp.envs.batched import BatchedWorkcells
+    from pushgrasp.episodes.tasks import Discard
+
+    _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality)
+    worlds = BatchedWorkcells(_WORKER["objects"], cfg.worlds, cfg.device)
+    episodes = [i for index in todo for i in range(index * cfg.shard_size,
+                                                     index * cfg.shard_size + _expected_episodes(cfg, index))]
+
+    def jobs():
+        for i in episodes:
+            seed, rng, k = _draw_episode(cfg, i)
+            yield k, functools.partial(_episode, cfg, i, seed, rng)
+
+    outcomes: dict[int, tuple] = {}
+    left = {index: _expected_episodes(cfg, index) for index in todo}
+    t0, s0 = time.perf_counter(), worlds.step_seconds
+    for job, outcome, steps in worlds.run(jobs(), _WORKER["cells"]):
+        if isinstance(outcome, Exception) and not isinstance(outcome, Discard):
+            raise outcome
+        i = episodes[job]
+        outcomes[i] = (outcome, steps)
+        index = i // cfg.shard_size
+        left[index] -= 1
+        if left[index] == 0:
+            first, n = index * cfg.shard_size, _expected_episodes(cfg, index)
+            done = [outcomes.pop(j) for j in range(first, first + n)]
+            share = n / len(episodes)
+            yield _write_shard(cfg, index, out, fields, [o for o, _ in done],
+                               {"seconds": share * (time.perf_counter() - t0),
+                                "step_seconds": share * (worlds.step_seconds - s0),
+                                "physics_steps": sum(steps for _, steps in done)})
 
 
 # ---------------------------------------------------------------- driver side
@@ -398,10 +478,13 @@ def _collect(cfg: CollectConfig, out: Path, fields: dict) -> dict:
             bar.set_postfix(success=f"{sum(x['successes'] for x in results) / rows:.1%}", refresh=False)
         log.debug("shard %s: %d rows in %.1f s", r["shard"], r["rows"], r["seconds"])
 
-    jobs = [(cfg, i, str(out), fields) for i in todo]
-    for r in run_jobs(_run_shard, jobs, workers, cfg.backend, cfg.address,
-                      init=_init_worker,
-                      initargs=(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality)):
+    if cfg.backend == "warp":
+        shards = _run_shards_in_worlds(cfg, todo, str(out), fields) if todo else iter(())
+    else:
+        shards = run_jobs(_run_shard, [(cfg, i, str(out), fields) for i in todo], workers, cfg.backend, cfg.address,
+                          init=_init_worker,
+                          initargs=(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality))
+    for r in shards:
         record(r)
     bar.close()
     unseen = [r["shard"] for r in results if not (out / r["shard"]).is_file()]

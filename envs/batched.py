@@ -17,18 +17,24 @@ probe's contact pairs. Every mesh of the set is also held by a geom of the world
 cannot collide: without a geom that may collide, the compiler builds no convex hull for a
 mesh, and MuJoCo Warp's mesh contacts need one.
 
-Physics only: no rendering, no primitives. Warp runs in float32 where C MuJoCo runs in
-float64, so a world follows its object's own workcell closely, not to the bit
-(tests/envs/test_batched.py measures how closely).
+``run`` plays the project's own episode code in the worlds, unchanged: each world's episode
+runs on a workcell of its own state, and its ``step`` calls are served by the batch. Warp
+runs in float32 where C MuJoCo runs in float64, so a world follows its object's own workcell
+closely, not to the bit (tests/envs/test_batched.py measures how closely).
 """
 
 from __future__ import annotations
+
+import copy
+import functools
+import time
+from collections.abc import Callable, Iterable, Iterator
 
 import mujoco
 import numpy as np
 
 from pushgrasp.assets.index import ObjectEntry
-from pushgrasp.envs.workcell import ASSETS, build_model
+from pushgrasp.envs.workcell import ASSETS, PhysicsError, Workcell, WorkcellCache, build_model
 
 # The fields an object decides, per part slot, per body or dof (the whole array), per probe pair.
 PART_FIELDS = ("geom_pos", "geom_quat", "geom_size", "geom_aabb", "geom_rbound", "geom_friction",
@@ -39,12 +45,22 @@ PAIR_FIELDS = ("pair_solref", "pair_solimp", "pair_friction")
 HOLDER_Z = -5.0  # m: where the mesh-holding geoms of the world body sit, far below the table
 
 
-def _import_warp():
+def check_warp() -> None:
+    """Raise ValueError, naming the extra to install, where MuJoCo Warp is missing."""
     try:
-        import mujoco_warp
-        import warp
-    except ImportError as err:
-        raise ImportError("the batched workcells need MuJoCo Warp: pip install '.[gpu]'") from err
+        import mujoco_warp  # noqa: F401
+        import warp  # noqa: F401
+    except ImportError:
+        raise ValueError("--backend warp needs MuJoCo Warp: pip install 'pushgrasp[gpu]'") from None
+
+
+def _import_warp():
+    check_warp()
+    import mujoco_warp
+    import warp
+
+    warp.config.quiet = True  # no banner
+    warp.config.log_level = warp.LOG_WARNING  # nor a line per kernel module loaded
     return warp, mujoco_warp
 
 
@@ -101,20 +117,23 @@ class BatchedWorkcells:
         objects: the objects the worlds may hold.
         nworld: how many worlds step together.
         device: a Warp device ("cpu", "cuda:0"; None: Warp's default).
-        nconmax, njmax: contacts and constraint rows each world may hold.
+        nconmax, njmax: contacts and constraint rows each world may hold; a world that needs
+            more is reported by ``overflowed`` (and ``run`` fails its step).
     """
 
     def __init__(self, objects: list[ObjectEntry], nworld: int, device: str | None = None,
-                 nconmax: int = 64, njmax: int = 256):
+                 nconmax: int = 128, njmax: int = 1024):
         wp, mjw = _import_warp()
         self._wp, self._mjw = wp, mjw
         self.objects, self.nworld = list(objects), nworld
         self.device = wp.get_device(device)
         self.model, self.slots = union_model(self.objects)
         self._rows = [object_rows(self.model, self.slots, k, obj) for k, obj in enumerate(self.objects)]
-        self.held = np.zeros(nworld, dtype=int)
+        self.held = np.full(nworld, -1)
+        self.step_seconds = 0.0  # s spent stepping, for the collect summary
         with wp.ScopedDevice(self.device):
             self._m = mjw.put_model(self.model, batch_sizes={f: nworld for f in self._rows[0]})
+            self._m.opt.warn_overflow = 0  # reported per world by overflowed(), not printed
             self._d = mjw.put_data(self.model, mujoco.MjData(self.model), nworld=nworld,
                                    nconmax=nconmax * nworld, njmax=njmax)
         self.place(np.zeros(nworld, dtype=int))
@@ -124,23 +143,37 @@ class BatchedWorkcells:
         held = np.asarray(held, dtype=int)
         if held.shape != (self.nworld,) or held.min() < 0 or held.max() >= len(self.objects):
             raise ValueError(f"place takes one object index in [0, {len(self.objects)}) per world, got {held}")
-        self.held = held.copy()
-        for f in self._rows[0]:
-            arr = getattr(self._m, f)
-            stacked = np.stack([self._rows[k][f] for k in held])
-            arr.assign(stacked.reshape(arr.numpy().shape).astype(arr.numpy().dtype))
+        for w, k in enumerate(held):
+            self.place_one(w, int(k), force=True)
 
-    def set_state(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray) -> None:
-        """Every world's joint positions (N, nq), velocities (N, nv) and controls (N, nu)."""
+    def place_one(self, w: int, k: int, force: bool = False) -> None:
+        """World ``w`` holds ``objects[k]`` from now on; the other worlds are not touched."""
+        if self.held[w] == k and not force:
+            return
+        self.held[w] = k
+        for f, row in self._rows[k].items():
+            view = getattr(self._m, f)[w]
+            like = view.numpy()
+            view.assign(row.reshape(like.shape).astype(like.dtype))
+
+    def set_state(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray,
+                  warmstart: np.ndarray | None = None) -> None:
+        """Every world's joint positions (N, nq), velocities (N, nv) and controls (N, nu), and
+        the constraint solver's warm start (N, nv; kept as it is when None)."""
         self._d.qpos.assign(np.asarray(qpos, dtype=np.float32))
         self._d.qvel.assign(np.asarray(qvel, dtype=np.float32))
         self._d.ctrl.assign(np.asarray(ctrl, dtype=np.float32))
+        if warmstart is not None:
+            self._d.qacc_warmstart.assign(np.asarray(warmstart, dtype=np.float32))
 
     def step(self, n: int) -> None:
         """Advance every world ``n`` physics steps."""
+        t0 = time.perf_counter()
         with self._wp.ScopedDevice(self.device):
             for _ in range(n):
                 self._mjw.step(self._m, self._d)
+            self._wp.synchronize_device(self.device)
+        self.step_seconds += time.perf_counter() - t0
 
     @property
     def qpos(self) -> np.ndarray:
@@ -153,3 +186,120 @@ class BatchedWorkcells:
     @property
     def ctrl(self) -> np.ndarray:
         return self._d.ctrl.numpy().astype(np.float64)
+
+    def overflowed(self) -> np.ndarray:
+        """(N,) bool: the worlds that ran out of contacts or constraint rows since the last call."""
+        flags = self._d.overflow.numpy()
+        self._d.overflow.zero_()
+        return flags != 0
+
+    @property
+    def warmstart(self) -> np.ndarray:
+        return self._d.qacc_warmstart.numpy().astype(np.float64)
+
+    def run(self, jobs: Iterable[tuple[int, Callable[[Workcell], object]]],
+            cells: WorkcellCache) -> Iterator[tuple[int, object, int]]:
+        """Run each job ``(k, fn)``, ``fn(cell)`` on a workcell of ``objects[k]``, in the worlds:
+        yields ``(job number, what fn returned or raised, physics steps it took)`` as each job ends.
+
+        ``fn`` is the code that runs on one workcell (an episode of ``episodes.tasks``), unchanged:
+        each world's job runs as a greenlet on a workcell of its own state (``world_cell``),
+        and every ``cell.step(n)`` hands over to this loop, which steps all worlds at once to
+        the nearest end of a world's request, writes each finished world's state back into
+        its workcell, and resumes it. A world whose job ends takes the next job. Worlds whose
+        state turned non-finite get ``PhysicsError`` raised at their step, as a diverged
+        C simulation would. The order of results depends on the jobs and nworld alone.
+        """
+        import greenlet
+
+        driver = greenlet.getcurrent()
+        queue = iter(enumerate(jobs))
+        active: dict[int, list] = {}  # world -> [greenlet, cell, job number, steps asked, steps left]
+        fresh: set[int] = set()
+        done: list[tuple[int, object, int]] = []
+
+        def resume(w: int, error: Exception | None = None) -> None:
+            job = active[w]
+            try:
+                asked = job[0].throw(error) if error is not None else job[0].switch()
+            except Exception as err:  # the job raised: that is its outcome
+                done.append((active.pop(w)[2], err, job[1].n_steps))
+                return
+            if job[0].dead:
+                done.append((active.pop(w)[2], asked, job[1].n_steps))
+                return
+            job[3] = job[4] = asked
+            fresh.add(w)
+
+        def start(w: int) -> None:
+            while w not in active:
+                nxt = next(queue, None)
+                if nxt is None:
+                    return
+                i, (k, fn) = nxt
+                self.place_one(w, k)
+                cell = world_cell(cells.get(self.objects[k]))
+                cell.step = driver.switch  # cell.step(n) hands n to this loop and waits
+                active[w] = [greenlet.greenlet(functools.partial(fn, cell)), cell, i, 0, 0]
+                resume(w)
+
+        for w in range(self.nworld):
+            start(w)
+        dt = self.model.opt.timestep
+        while active:
+            if fresh:
+                qpos, qvel, ctrl, warm = self.qpos, self.qvel, self.ctrl, self.warmstart
+                for w in fresh:
+                    d = active[w][1].data
+                    qpos[w], qvel[w], ctrl[w], warm[w] = d.qpos, d.qvel, d.ctrl, d.qacc_warmstart
+                self.set_state(qpos, qvel, ctrl, warm)
+                fresh.clear()
+            n = min(job[4] for job in active.values())
+            self.step(n)
+            qpos, qvel, warm = self.qpos, self.qvel, self.warmstart
+            overflowed = self.overflowed()
+            for w in sorted(active):
+                job = active[w]
+                job[4] -= n
+                if job[4] > 0:
+                    continue
+                cell, d = job[1], job[1].data
+                cell.n_steps += job[3]
+                d.time += job[3] * dt
+                if overflowed[w]:
+                    resume(w, PhysicsError(f"world {w} ran out of contacts or constraint rows at t={d.time:.3f} s"))
+                elif not (np.isfinite(qpos[w]).all() and np.isfinite(qvel[w]).all()):
+                    resume(w, PhysicsError(f"the state of world {w} is not finite at t={d.time:.3f} s (diverged)"))
+                else:
+                    d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = qpos[w], qvel[w], warm[w]
+                    mujoco.mj_forward(cell.model, d)
+                    resume(w)
+                start(w)
+            yield from done
+            done.clear()
+        yield from done
+
+
+def world_cell(cell: Workcell) -> Workcell:
+    """A workcell of ``cell``'s object with a state of its own; the model, the renderer and the
+    IK scratch are shared (a world's job uses them only between its steps). Its look
+    (``set_appearance``) is its own too: kept, and put on the shared model just before each
+    of its frames is drawn."""
+    view = copy.copy(cell)
+    view.data = mujoco.MjData(cell.model)
+    mujoco.mj_forward(cell.model, view.data)
+    view._frame = None
+    view.n_steps, view.step_seconds = 0, 0.0
+    look = [None]
+
+    def set_appearance(appearance) -> None:
+        look[0] = appearance
+        view._frame = None
+
+    def render_rgb_height():
+        if look[0] is not None:
+            Workcell.set_appearance(view, look[0])
+        return Workcell.render_rgb_height(view)
+
+    view.set_appearance, view.render_rgb_height = set_appearance, render_rgb_height
+    return view

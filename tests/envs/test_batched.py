@@ -103,3 +103,65 @@ def test_each_world_follows_its_own_object():
     assert batched[:4].max() < 1e-5 and batched.max() < 0.01
     with pytest.raises(ValueError, match="one object index"):
         worlds.place([0, 1, 2])
+
+
+def _grasp_jobs(objects, seed, n):
+    """The first ``n`` grasp episodes as collect draws them: (object index, episode on a cell)."""
+    from pushgrasp.episodes.policies import make
+    from pushgrasp.episodes.tasks import episode_seed, grasp_episode
+
+    policy = make("grasp", "random")
+    for i in range(n):
+        rng = np.random.default_rng(episode_seed(seed, "grasp", i))
+        k = int(rng.integers(len(objects)))
+        yield k, lambda cell, rng=rng: grasp_episode(cell, rng, policy)
+
+
+def test_episodes_run_in_the_worlds_as_on_their_own_workcells():
+    """The project's grasp episodes, unchanged, in 3 worlds for 5 episodes (so worlds take new
+    jobs), against the same episodes on C MuJoCo: the same objects and grasps, labels that
+    mostly agree; and the batch gives the same rows when run again."""
+    from pushgrasp.dataset import schema as S
+    from pushgrasp.envs.batched import BatchedWorkcells
+    from pushgrasp.envs.workcell import WorkcellCache
+
+    objects = load_objects(None).split("train")
+    cells = WorkcellCache()
+    on_c = [fn(cells.get(objects[k])) for k, fn in _grasp_jobs(objects, 0, 5)]
+    worlds = BatchedWorkcells(objects, nworld=3, device="cpu")
+    runs = [{job: row for job, row, _ in worlds.run(_grasp_jobs(objects, 0, 5), WorkcellCache())} for _ in range(2)]
+    assert sorted(runs[0]) == list(range(5))
+    for i, row in runs[0].items():
+        assert not isinstance(row, Exception), row
+        c = on_c[i]
+        assert row[S.OBJECT_ID] == c[S.OBJECT_ID] and row[S.ANGLE_INDEX] == c[S.ANGLE_INDEX]
+        assert np.abs(row[S.GRASP_XY] - c[S.GRASP_XY]).max() < 0.003  # the settled object within a patch pixel
+        for key in row:  # run again: the same rows to the bit
+            assert np.array_equal(row[key], runs[1][i][key]), key
+    agree = sum(runs[0][i][S.SUCCESS] == on_c[i][S.SUCCESS] for i in range(5))
+    assert agree >= 4, agree
+
+
+def test_collect_with_the_warp_backend_writes_the_same_shards_and_resumes(tmp_path):
+    from pushgrasp.collect.cli import CollectConfig, run
+    from pushgrasp.dataset import schema as S
+    from pushgrasp.dataset.reader import load_task
+
+    common = dict(task="grasp", n=4, shard_size=2)
+    local = run(CollectConfig(out=str(tmp_path / "local"), workers=1, **common))
+    warp = run(CollectConfig(out=str(tmp_path / "warp"), backend="warp", worlds=3, device="cpu", **common))
+    assert warp["written"] == local["written"] == 4 and warp["shards"] == 2
+    assert warp["config"]["backend"] == "warp" and "backend" not in local["config"]
+    assert warp["physics_steps_per_episode"] == pytest.approx(local["physics_steps_per_episode"])
+    a, b = (load_task([tmp_path / d], "grasp", "train") for d in ("local", "warp"))
+    assert set(a) == set(b)
+    for key in (S.OBJECT_ID, S.EPISODE_SEED, S.EPISODE_INDEX, S.ANGLE_INDEX):
+        assert np.array_equal(a[key], b[key]), key
+    assert (a[S.SUCCESS] == b[S.SUCCESS]).sum() >= 3
+    again = run(CollectConfig(out=str(tmp_path / "warp"), backend="warp", worlds=2, device="cpu", **common))
+    assert again["shards_resumed"] == 2  # finished shards are not run again, whatever --worlds
+    with pytest.raises(ValueError, match="another config"):  # C MuJoCo's shards are not extended with float32 ones
+        run(CollectConfig(out=str(tmp_path / "local"), backend="warp", worlds=2, device="cpu", **common))
+    for bad, message in (({"worlds": 0}, "--worlds must be at least 1"), ({"workers": 2}, "--workers sets processes")):
+        with pytest.raises(ValueError, match=message):
+            CollectConfig(task="grasp", n=1, backend="warp", **bad)
