@@ -465,7 +465,7 @@ def _collect(cfg: CollectConfig, out: Path, fields: dict) -> dict:
         stats = _read_stats(out / shard_name(cfg.task, cfg.split, i), fields, _expected_episodes(cfg, i))
         (done.append(stats) if stats else todo.append(i))
     start = time.perf_counter()
-    workers = min(cfg.workers or os.cpu_count() or 1, max(1, len(todo)))
+    workers = 1 if cfg.backend == "warp" else min(cfg.workers or os.cpu_count() or 1, max(1, len(todo)))
     results = list(done)
     bar = tqdm(total=cfg.n, initial=sum(s["episodes"] for s in done), unit="ep", desc=f"collect {cfg.task}",
                mininterval=0.1 if sys.stderr.isatty() else 30, smoothing=0.1)
