@@ -256,10 +256,12 @@ def _run_shards_in_worlds(cfg: CollectConfig, todo: list[int], out: str, fields:
     once, each shard written when its last episode ends. The same episodes, rows and shards as
     the other backends, from float32 physics."""
     from pushgrasp.envs.batched import BatchedWorkcells
+    from pushgrasp.envs.workcell import WorkcellCache
     from pushgrasp.episodes.tasks import Discard
 
     _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality)
     worlds = BatchedWorkcells(_WORKER["objects"], cfg.worlds, cfg.device)
+    cells = WorkcellCache(len(_WORKER["objects"]))  # every object's workcell kept: worlds' views share them
     episodes = [i for index in todo for i in range(index * cfg.shard_size,
                                                      index * cfg.shard_size + _expected_episodes(cfg, index))]
 
@@ -271,7 +273,7 @@ def _run_shards_in_worlds(cfg: CollectConfig, todo: list[int], out: str, fields:
     outcomes: dict[int, tuple] = {}
     left = {index: _expected_episodes(cfg, index) for index in todo}
     t0, s0 = time.perf_counter(), worlds.step_seconds
-    for job, outcome, steps in worlds.run(jobs(), _WORKER["cells"]):
+    for job, outcome, steps in worlds.run(jobs(), cells):
         if isinstance(outcome, Exception) and not isinstance(outcome, Discard):
             raise outcome
         i = episodes[job]

@@ -201,6 +201,8 @@ class BatchedWorkcells:
             cells: WorkcellCache) -> Iterator[tuple[int, object, int]]:
         """Run each job ``(k, fn)``, ``fn(cell)`` on a workcell of ``objects[k]``, in the worlds:
         yields ``(job number, what fn returned or raised, physics steps it took)`` as each job ends.
+        ``cells`` must hold every object's workcell without closing one (its views share the
+        renderer): a ``WorkcellCache`` at least as large as ``objects``.
 
         ``fn`` is the code that runs on one workcell (an episode of ``episodes.tasks``), unchanged:
         each world's job runs as a greenlet on a workcell of its own state (``world_cell``),
@@ -212,6 +214,8 @@ class BatchedWorkcells:
         """
         import greenlet
 
+        if cells.size < len(self.objects):
+            raise ValueError(f"run needs a workcell cache of at least {len(self.objects)} objects, got {cells.size}")
         driver = greenlet.getcurrent()
         queue = iter(enumerate(jobs))
         active: dict[int, list] = {}  # world -> [greenlet, cell, job number, steps asked, steps left]
@@ -266,10 +270,10 @@ class BatchedWorkcells:
                 cell, d = job[1], job[1].data
                 cell.n_steps += job[3]
                 d.time += job[3] * dt
-                if overflowed[w]:
-                    resume(w, PhysicsError(f"world {w} ran out of contacts or constraint rows at t={d.time:.3f} s"))
+                if overflowed[w]:  # the reason names no world: the data must not depend on which ran it
+                    resume(w, PhysicsError(f"out of contacts or constraint rows at t={d.time:.3f} s"))
                 elif not (np.isfinite(qpos[w]).all() and np.isfinite(qvel[w]).all()):
-                    resume(w, PhysicsError(f"the state of world {w} is not finite at t={d.time:.3f} s (diverged)"))
+                    resume(w, PhysicsError(f"state not finite at t={d.time:.3f} s"))
                 else:
                     d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = qpos[w], qvel[w], warm[w]
                     mujoco.mj_forward(cell.model, d)
@@ -285,6 +289,7 @@ def world_cell(cell: Workcell) -> Workcell:
     IK scratch are shared (a world's job uses them only between its steps). Its look
     (``set_appearance``) is its own too: kept, and put on the shared model just before each
     of its frames is drawn."""
+    _ = cell.renderer  # made once on the object's workcell, so that every world's view shares it
     view = copy.copy(cell)
     view.data = mujoco.MjData(cell.model)
     mujoco.mj_forward(cell.model, view.data)

@@ -129,7 +129,10 @@ def test_episodes_run_in_the_worlds_as_on_their_own_workcells():
     cells = WorkcellCache()
     on_c = [fn(cells.get(objects[k])) for k, fn in _grasp_jobs(objects, 0, 5)]
     worlds = BatchedWorkcells(objects, nworld=3, device="cpu")
-    runs = [{job: row for job, row, _ in worlds.run(_grasp_jobs(objects, 0, 5), WorkcellCache())} for _ in range(2)]
+    runs = [{job: row for job, row, _ in worlds.run(_grasp_jobs(objects, 0, 5), WorkcellCache(len(objects)))}
+            for _ in range(2)]
+    with pytest.raises(ValueError, match="cache of at least"):  # a cache that would close a shared renderer
+        next(worlds.run(_grasp_jobs(objects, 0, 1), WorkcellCache(2)))
     assert sorted(runs[0]) == list(range(5))
     for i, row in runs[0].items():
         assert not isinstance(row, Exception), row
