@@ -37,21 +37,16 @@ def _collect(out: Path, episodes: int, **kw) -> tuple[dict, dict]:
     spent = {"render": 0.0, "write": 0.0}
     render, finalize = Workcell.render_rgb_height, ShardWriter.finalize
 
-    def timed_render(self):
-        t0 = time.perf_counter()
-        try:
-            return render(self)
-        finally:
-            spent["render"] += time.perf_counter() - t0
+    def timed(fn, key):
+        def wrapper(self):
+            t0 = time.perf_counter()
+            try:
+                return fn(self)
+            finally:
+                spent[key] += time.perf_counter() - t0
+        return wrapper
 
-    def timed_finalize(self):
-        t0 = time.perf_counter()
-        try:
-            return finalize(self)
-        finally:
-            spent["write"] += time.perf_counter() - t0
-
-    Workcell.render_rgb_height, ShardWriter.finalize = timed_render, timed_finalize
+    Workcell.render_rgb_height, ShardWriter.finalize = timed(render, "render"), timed(finalize, "write")
     try:
         summary = cli.run(cli.CollectConfig(task="grasp", n=episodes, out=str(out), **kw))
     finally:

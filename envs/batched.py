@@ -175,17 +175,20 @@ class BatchedWorkcells:
             self._wp.synchronize_device(self.device)
         self.step_seconds += time.perf_counter() - t0
 
+    def _host(self, name: str) -> np.ndarray:
+        return getattr(self._d, name).numpy().astype(np.float64)
+
     @property
     def qpos(self) -> np.ndarray:
-        return self._d.qpos.numpy().astype(np.float64)
+        return self._host("qpos")
 
     @property
     def qvel(self) -> np.ndarray:
-        return self._d.qvel.numpy().astype(np.float64)
+        return self._host("qvel")
 
     @property
     def ctrl(self) -> np.ndarray:
-        return self._d.ctrl.numpy().astype(np.float64)
+        return self._host("ctrl")
 
     def overflowed(self) -> np.ndarray:
         """(N,) bool: the worlds that ran out of contacts or constraint rows since the last call."""
@@ -195,7 +198,7 @@ class BatchedWorkcells:
 
     @property
     def warmstart(self) -> np.ndarray:
-        return self._d.qacc_warmstart.numpy().astype(np.float64)
+        return self._host("qacc_warmstart")
 
     def run(self, jobs: Iterable[tuple[int, Callable[[Workcell], object]]],
             cells: WorkcellCache) -> Iterator[tuple[int, object, int]]:
@@ -247,12 +250,13 @@ class BatchedWorkcells:
                 active[w] = [greenlet.greenlet(functools.partial(fn, cell)), cell, i, 0, 0]
                 resume(w)
 
+        # the state as this loop last read or wrote it; the controls change only by its uploads
+        qpos, qvel, ctrl, warm = self.qpos, self.qvel, self.ctrl, self.warmstart
         for w in range(self.nworld):
             start(w)
         dt = self.model.opt.timestep
         while active:
             if fresh:
-                qpos, qvel, ctrl, warm = self.qpos, self.qvel, self.ctrl, self.warmstart
                 for w in fresh:
                     d = active[w][1].data
                     qpos[w], qvel[w], ctrl[w], warm[w] = d.qpos, d.qvel, d.ctrl, d.qacc_warmstart
