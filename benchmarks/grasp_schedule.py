@@ -4,6 +4,7 @@ episode and label agreement.
     $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 2000 --seed 200
     $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 1000 --seed 100 --set hold=0.04
     $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 1000 --seed 300 --against long --jitter 0.0005
+    $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 150 --seed 100 --against long --timestep 0.004
 
 Each episode is drawn as `collect --task grasp` draws it (object, pose and the random grasp
 from episode_seed(seed, "grasp", i), training objects) and run with the long schedule; then
@@ -13,7 +14,9 @@ both say success or both say failure. ``--set KEY=VALUE`` changes a field of the
 schedule (choose on one --seed, report on another). ``--against long`` runs the long
 schedule twice, and ``--jitter M`` moves the second run's grasp point M metres in a seeded
 random direction: with both, the agreement is the labels' own noise floor, how often a
-label flips when the grasp moves by a fraction of a patch pixel (2.1 mm). Prints steps per
+label flips when the grasp moves by a fraction of a patch pixel (2.1 mm). ``--timestep S``
+runs the second run's physics at S seconds a step instead of the scene's 2 ms (MuJoCo then
+softens any contact whose timeconst is below twice S, as it does for every model). Prints steps per
 episode, agreement with its Wilson interval, the disagreements by reason, and the wall time
 per episode.
 """
@@ -37,7 +40,7 @@ def main() -> None:
 
     from pushgrasp.assets.index import load_objects
     from pushgrasp.envs.primitives import SCHEDULES
-    from pushgrasp.envs.workcell import WorkcellCache
+    from pushgrasp.envs.workcell import CONTROL_TICK, WorkcellCache
     from pushgrasp.episodes.policies import make
     from pushgrasp.episodes.scene import Discard, observe
     from pushgrasp.episodes.tasks import episode_seed, execute_grasp
@@ -49,7 +52,10 @@ def main() -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--against", choices=sorted(SCHEDULES), default="short", help="the second run's schedule")
     p.add_argument("--jitter", type=float, default=0.0, help="m the second run's grasp point moves")
+    p.add_argument("--timestep", type=float, default=None, help="s per physics step of the second run")
     a = p.parse_args()
+    if a.timestep is not None and a.timestep <= 0:
+        p.error(f"--timestep must be > 0, got {a.timestep}")
     long = SCHEDULES["long"]
     other = SCHEDULES[a.against]
     for kv in a.set:
@@ -63,7 +69,7 @@ def main() -> None:
             parsed = float(value) if kind is type(None) else kind(value)
         other = dataclasses.replace(other, **{key: parsed})
     objects = load_objects(None).split("train")
-    cells = WorkcellCache()
+    cells = {"long": WorkcellCache(), "second": WorkcellCache()}
     policy = make("grasp", "random")
     steps = {"long": [], "second": []}
     seconds = {"long": 0.0, "second": 0.0}
@@ -73,7 +79,10 @@ def main() -> None:
         action = None
         for name, schedule in (("long", long), ("second", other)):
             rng = np.random.default_rng(episode_seed(a.seed, "grasp", i))
-            cell = cells.get(objects[int(rng.integers(len(objects)))])
+            cell = cells[name].get(objects[int(rng.integers(len(objects)))])
+            if name == "second" and a.timestep and cell.model.opt.timestep != a.timestep:
+                cell.model.opt.timestep = a.timestep
+                cell.control_steps = cell.ticks(CONTROL_TICK)  # the servo targets still change every 20 ms
             n0, t0 = cell.n_steps, time.perf_counter()
             try:
                 settle, still = schedule.settle_phases()
@@ -96,7 +105,8 @@ def main() -> None:
         pairs[(lo.reason, sh.reason)] += 1
     n = sum(pairs.values())
     lo_ci, hi_ci = wilson(agree, n)
-    print(f"second run: {a.against} schedule {other}, grasp point moved {1000 * a.jitter:g} mm")
+    print(f"second run: {a.against} schedule {other}, grasp point moved {1000 * a.jitter:g} mm, "
+          + (f"at {1000 * a.timestep:g} ms a step" if a.timestep else "at the scene's timestep"))
     print(f"{n} grasps (seed {a.seed}), both schedules run")
     for name in ("long", "second"):
         print(f"  {name:6s}: {np.mean(steps[name]):.0f} physics steps per episode (scene and grasp), "
