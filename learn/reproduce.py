@@ -40,6 +40,7 @@ FIGURES = ("fig5", "fig6", "fig7")
 EVALUATED = ("grasp", "push")
 REGIMES = {"collected": 0.0, "paper": 0.075}  # share of successful grasps: as collected; the paper's 3K of 40K
 CPU_IMAGES_PER_S = {"small": 1400, "paper": 73}  # train-mtl on 2 CPU cores, evaluation included (docs/benchmarks.md)
+PAIRED_OTHER = {"grasp": ("grasp_error", "grasp_balanced_error", "grasp_auc"), "push": ("push_mse_m",)}
 HEADLINE = {("grasp", "collected"): "grasp_error", ("grasp", "paper"): "grasp_balanced_error",
             ("push", "collected"): "push_mse", ("push", "paper"): "push_mse"}
 
@@ -402,6 +403,11 @@ def summarise(sweep: Sweep, table: list[dict]) -> dict:
             if common:
                 diffs = [folds[f][metric] - base[f][metric] for f in common]
                 point["paired"] = {"baseline": baseline, **interval(diffs), "per_fold": diffs}
+                # the other figures of the evaluated task, paired the same way (in the paper's
+                # class regime the balanced error at 0.5 can sit at 0.5 where the AUC still ranks)
+                point["paired_other"] = {
+                    m: interval([folds[f][m] - base[f][m] for f in common]) for m in PAIRED_OTHER[task]
+                    if m != metric and all(m in folds[f] and m in base[f] for f in common)}
         points_out.append(point)
     return {"preset": sweep.preset, "regime": sweep.regime, "headline": {t: HEADLINE[(t, sweep.regime)] for t in
                                                                             EVALUATED},
