@@ -132,9 +132,9 @@ def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
                 and p["task"] == multi["task"] and p["total"] == multi["total"])
     assert multi["paired"]["per_fold"] == pytest.approx([multi["mean"] - base["mean"]])  # one fold
     other = "grasp_auc" if multi["task"] == "grasp" else "push_mse_m"
-    auc = {r["condition"]: float(r[other]) for r in csv_rows
-           if (r["figure"], r["task"], r["total"]) == ("fig5", multi["task"], str(multi["total"]))}
-    assert multi["paired_other"][other]["mean"] == pytest.approx(auc[multi["condition"]] - auc["task-specific"])
+    value = {r["condition"]: float(r[other]) for r in csv_rows
+             if (r["figure"], r["task"], r["total"]) == ("fig5", multi["task"], str(multi["total"]))}
+    assert multi["paired_other"][other]["mean"] == pytest.approx(value[multi["condition"]] - value["task-specific"])
     assert multi["metric"] not in multi["paired_other"]
     assert any(v["claim"].startswith("replacing 50%") for v in summary["verdicts"])
     for f in ("fig5.png", "fig6.png", "fig7.png"):
