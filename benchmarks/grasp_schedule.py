@@ -40,7 +40,7 @@ def main() -> None:
 
     from pushgrasp.assets.index import load_objects
     from pushgrasp.envs.primitives import SCHEDULES
-    from pushgrasp.envs.workcell import CONTROL_TICK, WorkcellCache
+    from pushgrasp.envs.workcell import WorkcellCache
     from pushgrasp.episodes.policies import make
     from pushgrasp.episodes.scene import Discard, observe
     from pushgrasp.episodes.tasks import episode_seed, execute_grasp
@@ -80,9 +80,8 @@ def main() -> None:
         for name, schedule in (("long", long), ("second", other)):
             rng = np.random.default_rng(episode_seed(a.seed, "grasp", i))
             cell = cells[name].get(objects[int(rng.integers(len(objects)))])
-            if name == "second" and a.timestep and cell.model.opt.timestep != a.timestep:
-                cell.model.opt.timestep = a.timestep
-                cell.control_steps = cell.ticks(CONTROL_TICK)  # the servo targets still change every 20 ms
+            if name == "second" and a.timestep:
+                cell.model.opt.timestep = a.timestep  # the servo targets still change every 20 ms
             n0, t0 = cell.n_steps, time.perf_counter()
             try:
                 settle, still = schedule.settle_phases()

@@ -186,7 +186,6 @@ class Workcell:
                             m.vis.headlight.ambient.copy(), m.vis.headlight.diffuse.copy())
         finger = m.jnt_range[m.joint(FINGER_JOINTS[0]).id]
         self.finger_closed, self.finger_open = float(finger[0]), float(finger[1])  # m, from the centre line
-        self.control_steps = self.ticks(CONTROL_TICK)
         self.image_size = image_size
         self._renderer: OffscreenRenderer | None = None
         self._frame: tuple | None = None  # geom poses drawn, rgb, height
@@ -244,6 +243,11 @@ class Workcell:
             d.qpos[self.finger_qpos] = w
             d.ctrl[self.finger_act] = w
         mujoco.mj_forward(self.model, d)
+
+    @property
+    def control_steps(self) -> int:
+        """Physics steps between changes of the servo targets (CONTROL_TICK at the model's timestep)."""
+        return self.ticks(CONTROL_TICK)
 
     def ticks(self, seconds: float) -> int:
         """Physics steps in ``seconds`` at the model's timestep (at least one)."""
