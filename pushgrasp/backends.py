@@ -22,6 +22,7 @@ must have the package installed at the same version, and the folders the jobs re
 from __future__ import annotations
 
 import contextlib
+import functools
 import importlib
 import multiprocessing
 import os
@@ -65,8 +66,31 @@ def run_jobs(fn: Callable, jobs: Iterable, workers: int = 1, backend: str = "loc
             yield fn(job)
     else:
         ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(workers, initializer=init, initargs=initargs) as pool:
-            yield from pool.imap_unordered(fn, jobs)
+        with ctx.Pool(workers, initializer=_start, initargs=(init, initargs)) as pool:
+            yield from pool.imap_unordered(functools.partial(_pool_job, fn), jobs)
+
+
+_START_ERROR: list = []  # in a pool worker: what its init raised, if it raised
+
+
+def _start(init: Callable | None, initargs: tuple) -> None:
+    """A pool worker's initializer: ``init(*initargs)``, keeping what it raises for the worker's
+    jobs. An initializer that raises would make the pool start another worker in its place,
+    without end, and the command would hang printing the same traceback."""
+    if init is None:
+        return
+    try:
+        init(*initargs)
+    except Exception as error:
+        _START_ERROR.append(error)
+
+
+def _pool_job(fn: Callable, job):
+    """``fn(job)`` in a pool worker, or the error that kept the worker from starting: raised in
+    the driver by the pool, which then stops."""
+    if _START_ERROR:
+        raise _START_ERROR[0]
+    return fn(job)
 
 
 def _importable(fn: Callable | None) -> Callable | None:
