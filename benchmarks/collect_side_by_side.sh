@@ -24,6 +24,7 @@ run_collect() {
     (cd "$tree" && PYTHONPATH="$tree" "$py" -m collect.cli "$@")
   fi
 }
+cd "$out"  # not a checkout's root, where `python -m` would import that checkout's package first
 for rep in 1 2; do
   for tree in "$old" "$new"; do
     rm -rf "$out/data"
