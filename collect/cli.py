@@ -13,6 +13,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import functools
+import importlib.metadata
 import json
 import logging
 import multiprocessing
@@ -432,6 +433,8 @@ def _summary(cfg: CollectConfig, fields: dict, results: list[dict], done: list[d
         "physics_seconds": sum(r["step_seconds"] for r in ran),
         "physics_steps_per_episode": sum(r["physics_steps"] for r in ran) / ran_episodes if ran_episodes else None,
         "worker_seconds": sum(r["seconds"] for r in ran), "workers": workers, "backend": cfg.backend,
+        # the physics' version: datasets of another MuJoCo are other data (docs/benchmarks.md, "MuJoCo 4.1")
+        "mujoco": importlib.metadata.version("mujoco"),
         "config": fields,
     }
     if summary["physics_seconds"]:

@@ -48,6 +48,9 @@ def test_small_run_fields(tmp_path, task):
     with h5py.File(next(tmp_path.glob(f"{task}-train-*.h5"))) as f:
         shard = json.loads(f.attrs["stats"])
     assert shard["physics_steps"] > 0 and summary["physics_steps_per_episode"] > 0
+    import mujoco  # loaded by now (the collection ran here), headless
+
+    assert summary["mujoco"] == mujoco.__version__
 
 
 def test_same_data_whatever_the_workers(tmp_path):
