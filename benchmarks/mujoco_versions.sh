@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# MuJoCo 4.1 against the 4.0 line every dataset was collected on: grasp collection speed and
-# labels on the same seeded episodes.
-#   bash benchmarks/mujoco_versions.sh [N] [SEED]        (default 1,000 grasps, seed 500)
+# MuJoCo 4.1 against the 4.0 line every dataset was collected on: collection speed and labels
+# on the same seeded episodes.
+#   bash benchmarks/mujoco_versions.sh [N] [SEED] [TASK]     (default 1,000 grasps, seed 500)
 # MuJoCo 4.1 no longer reads the fingers' geom solmix (robot.xml: the finger's stiff solref
 # wins the contact's mixing, so a light soft object resists the squeeze), so the workcell needs
 # another way to give a finger contact the finger's parameters before 4.1 can run it. The
@@ -15,7 +15,7 @@
 # The 4.1 environment is a venv of its own (mujoco 4.1.0 and collect's runtime packages, from
 # the registry). Prints each run's episodes/s and mj_step ms per episode, then label agreement.
 set -euo pipefail
-n=${1:-1000}; seed=${2:-500}
+n=${1:-1000}; seed=${2:-500}; task=${3:-grasp}
 here=$(realpath "$(dirname "$0")"); root=$(dirname "$here")
 py="$root/.venv/bin/python"  # not resolved: the venv is known by this path
 work=$(mktemp -d)
@@ -38,11 +38,12 @@ cd "$work"  # not the checkout's root, where `python -m` would import the checko
 collect() {  # NAME PYTHON SITE(empty: this checkout)
   local name=$1 python=$2 site=$3
   rm -rf "$work/$name"
-  env ${site:+PYTHONPATH=$site} "$python" -m pushgrasp.collect.cli --task grasp --n "$n" --seed "$seed" \
+  env ${site:+PYTHONPATH=$site} "$python" -m pushgrasp.collect.cli --task "$task" --n "$n" --seed "$seed" \
     --workers 1 --out "$work/$name" > /dev/null 2>&1
   "$py" -c "import json, sys; d = json.load(open(sys.argv[1])); print(sys.argv[2], sys.argv[3], \
 f\"{d['episodes_per_second']:.1f} episodes/s\", f\"{d['physics_seconds'] / d['written'] * 1000:.1f} ms mj_step/episode\", \
-f\"success {d['success_rate']:.1%}\")" "$work/$name/summary-grasp-train.json" "$name" \
+f\"success {d['success_rate']:.1%}\" if d['success_rate'] is not None else '')" \
+    "$work/$name/summary-$task-train.json" "$name" \
     "$("$python" -c 'import mujoco; print("mujoco", mujoco.__version__)')"
 }
 collect 40-solmix "$py" ""
@@ -54,6 +55,6 @@ collect 41-prio "$work/v41/bin/python" "$work/site-prio"
 collect 40-prio "$py" "$work/site-prio"
 for pair in "40-solmix 40-none" "40-solmix 40-prio" "40-solmix 41-prio" "40-prio 41-prio" "40-prio 40-prio-first" \
             "41-prio 41-prio-first"; do
-  "$py" "$here/label_agreement.py" $pair
+  "$py" "$here/label_agreement.py" $pair --task "$task"
 done
 rm -rf "$work"
