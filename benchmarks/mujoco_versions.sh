@@ -33,7 +33,7 @@ for variant in none prio; do
   git -C "$root" worktree remove --force "$work/tree-$variant"
 done
 python3 -m venv "$work/v41"
-"$work/v41/bin/pip" install -q mujoco==4.1.0 numpy trimesh scipy shapely h5py opencv-python-headless tqdm 2>/dev/null
+"$work/v41/bin/pip" install -q mujoco==4.1.0 numpy trimesh scipy shapely h5py opencv-python-headless tqdm
 cd "$work"  # not the checkout's root, where `python -m` would import the checkout's own package first
 collect() {  # NAME PYTHON SITE(empty: this checkout)
   local name=$1 python=$2 site=$3
