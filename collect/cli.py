@@ -414,6 +414,14 @@ def _prepare_out(cfg: CollectConfig, fields: dict):
     return out, lock
 
 
+def _installed(distribution: str) -> str:
+    """An installed distribution's version; 'unknown' for one built without package metadata."""
+    try:
+        return importlib.metadata.version(distribution)
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
 def _summary(cfg: CollectConfig, fields: dict, results: list[dict], done: list[dict], wall: float,
              workers: int) -> dict:
     """The run's summary over every shard, resumed ones included; speed over the shards run now."""
@@ -434,7 +442,7 @@ def _summary(cfg: CollectConfig, fields: dict, results: list[dict], done: list[d
         "physics_steps_per_episode": sum(r["physics_steps"] for r in ran) / ran_episodes if ran_episodes else None,
         "worker_seconds": sum(r["seconds"] for r in ran), "workers": workers, "backend": cfg.backend,
         # the physics' version: datasets of another MuJoCo are other data (docs/benchmarks.md, "MuJoCo 4.1")
-        "mujoco": importlib.metadata.version("mujoco"),
+        "mujoco": _installed("mujoco"),
         "config": fields,
     }
     if summary["physics_seconds"]:
