@@ -486,7 +486,11 @@ class Workcell:
             self._renderer = None
 
 
-CACHED_WORKCELLS = 16  # workcells a process keeps (about 8.5 MB each): memory does not grow with the set
+# Workcells a process keeps (about 6 MB each with its renderer): the shipped set's 80 training
+# objects, so a collection on it rebuilds no workcell after its first pass (an episode draws its
+# object at random; with 16 kept most episodes rebuilt one, about 14 ms each on a slow CPU), and
+# memory stays bounded on larger sets (docs/benchmarks.md, "Peak memory").
+CACHED_WORKCELLS = 80
 
 
 class WorkcellCache:
