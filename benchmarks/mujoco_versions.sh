@@ -40,11 +40,10 @@ collect() {  # NAME PYTHON SITE(empty: this checkout)
   rm -rf "$work/$name"
   env ${site:+PYTHONPATH=$site} "$python" -m pushgrasp.collect.cli --task "$task" --n "$n" --seed "$seed" \
     --workers 1 --out "$work/$name" > /dev/null 2>&1
-  "$py" -c "import json, sys; d = json.load(open(sys.argv[1])); print(sys.argv[2], sys.argv[3], \
+  "$py" -c "import json, sys; d = json.load(open(sys.argv[1])); print(sys.argv[2], 'mujoco', d['mujoco'], \
 f\"{d['episodes_per_second']:.1f} episodes/s\", f\"{d['physics_seconds'] / d['written'] * 1000:.1f} ms mj_step/episode\", \
 f\"success {d['success_rate']:.1%}\" if d['success_rate'] is not None else '')" \
-    "$work/$name/summary-$task-train.json" "$name" \
-    "$("$python" -c 'import mujoco; print("mujoco", mujoco.__version__)')"
+    "$work/$name/summary-$task-train.json" "$name"
 }
 collect 40-solmix "$py" ""
 collect 40-none "$py" "$work/site-none"

@@ -26,6 +26,7 @@ def main() -> None:
     from pushgrasp import headless
 
     headless()
+    from label_agreement import agreement, spread  # the same figures as for two collections
     from tqdm import tqdm
 
     from pushgrasp.assets.index import load_objects
@@ -33,7 +34,6 @@ def main() -> None:
     from pushgrasp.episodes.policies import make
     from pushgrasp.episodes.scene import Discard, check_on_table, observe
     from pushgrasp.episodes.tasks import episode_seed, execute_push
-    from pushgrasp.evaluate.stats import wilson
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--episodes", type=int, default=500)
@@ -43,7 +43,7 @@ def main() -> None:
     objects = load_objects(None).split("train")
     cells = WorkcellCache()
     policy = make("push", "random")
-    apart, moved, same_contact = [], [], 0
+    apart, moved, contacts = [], [], []
     for i in tqdm(range(a.episodes), mininterval=10, file=sys.stderr):
         outcomes, action = [], None
         for _ in range(2):
@@ -67,14 +67,11 @@ def main() -> None:
         first, second = outcomes
         apart.append(1000 * np.linalg.norm(first.pose_after[:2] - second.pose_after[:2]))
         moved.append(1000 * np.linalg.norm(first.pose_after[:2] - before[:2]))
-        same_contact += first.contact == second.contact
-    apart_mm = np.array(apart)
-    n = len(apart_mm)
-    lo, hi = wilson(same_contact, n)
-    print(f"{n} pushes (seed {a.seed}), the second moved {1000 * a.jitter:g} mm: the object ends median "
-          f"{np.median(apart_mm):.2f}, 90th percentile {np.percentile(apart_mm, 90):.2f}, largest {apart_mm.max():.2f} "
-          f"mm apart; the push moved it median {np.median(moved):.1f} mm; 'missed' agrees on {same_contact} of {n} "
-          f"({same_contact / n:.1%}, [{lo:.1%}, {hi:.1%}])")
+        contacts.append((first.contact, second.contact))
+    contact = np.array(contacts)
+    print(f"{len(apart)} pushes (seed {a.seed}), the second moved {1000 * a.jitter:g} mm: the object ends "
+          f"{spread(np.array(apart))} mm apart; the push moved it median {np.median(moved):.1f} mm; "
+          f"'missed' agrees on {agreement(contact[:, 0], contact[:, 1])}")
 
 
 if __name__ == "__main__":

@@ -13,7 +13,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import functools
-import importlib.metadata
 import json
 import logging
 import multiprocessing
@@ -26,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pushgrasp import headless
+from pushgrasp import headless, installed_version
 from pushgrasp.backends import run_jobs
 from pushgrasp.config import build, parser
 from pushgrasp.dataset.writer import run_record_name, shard_glob, shard_name, summary_name
@@ -414,14 +413,6 @@ def _prepare_out(cfg: CollectConfig, fields: dict):
     return out, lock
 
 
-def _installed(distribution: str) -> str:
-    """An installed distribution's version; 'unknown' for one built without package metadata."""
-    try:
-        return importlib.metadata.version(distribution)
-    except importlib.metadata.PackageNotFoundError:
-        return "unknown"
-
-
 def _summary(cfg: CollectConfig, fields: dict, results: list[dict], done: list[dict], wall: float,
              workers: int) -> dict:
     """The run's summary over every shard, resumed ones included; speed over the shards run now."""
@@ -442,7 +433,7 @@ def _summary(cfg: CollectConfig, fields: dict, results: list[dict], done: list[d
         "physics_steps_per_episode": sum(r["physics_steps"] for r in ran) / ran_episodes if ran_episodes else None,
         "worker_seconds": sum(r["seconds"] for r in ran), "workers": workers, "backend": cfg.backend,
         # the physics' version: datasets of another MuJoCo are other data (docs/benchmarks.md, "MuJoCo 4.1")
-        "mujoco": _installed("mujoco"),
+        "mujoco": installed_version("mujoco"),
         "config": fields,
     }
     if summary["physics_seconds"]:

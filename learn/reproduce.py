@@ -30,7 +30,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from pushgrasp import headless
+from pushgrasp import headless, installed_version
 from pushgrasp.backends import connection, job_resources, run_jobs
 from pushgrasp.config import build, parser
 
@@ -156,12 +156,7 @@ def data_fingerprint(folders: tuple[str, ...]) -> list:
 
 def code_version() -> str:
     """The package's version and, in a git checkout, its commit (``+dirty`` with local edits)."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        v = version("pushgrasp")
-    except PackageNotFoundError:
-        v = "unknown"
+    v = installed_version("pushgrasp")
     root = Path(__file__).resolve().parent.parent
     try:
         commit = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"], capture_output=True,

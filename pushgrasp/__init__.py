@@ -36,4 +36,15 @@ def headless() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
 
 
+def installed_version(distribution: str) -> str:
+    """An installed distribution's version; 'unknown' for one without package metadata (a
+    source tree on the path, a library built by hand)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(distribution)
+    except PackageNotFoundError:
+        return "unknown"
+
+
 register_environments()
