@@ -35,12 +35,13 @@ def busy(stop, threads: int, kind: str) -> None:
     import torch
 
     torch.set_num_threads(threads)
-    x, w = torch.randn(32, 3, 64, 64), torch.randn(16, 3, 11, 11, requires_grad=True)
-    a = torch.randn(256, 256)
-    while not stop.is_set():
-        if kind == "conv":
+    if kind == "conv":
+        x, w = torch.randn(32, 3, 64, 64), torch.randn(16, 3, 11, 11, requires_grad=True)
+        while not stop.is_set():
             torch.nn.functional.conv2d(x, w).square().mean().backward()
-        else:
+    else:
+        a = torch.randn(256, 256)
+        while not stop.is_set():
             a = torch.tanh(a @ a)
 
 
@@ -112,7 +113,8 @@ def main() -> int:
     args = ap.parse_args()
     env = dict(kv.split("=", 1) for kv in args.env)
     stop = multiprocessing.Event()
-    loads = [multiprocessing.Process(target=busy, args=(stop, args.load_threads, args.load_kind), daemon=True) for _ in range(args.load)]
+    loads = [multiprocessing.Process(target=busy, args=(stop, args.load_threads, args.load_kind), daemon=True)
+             for _ in range(args.load)]
     for p in loads:
         p.start()
     groups: dict[str, list[int]] = collections.defaultdict(list)
@@ -133,9 +135,8 @@ def main() -> int:
     print(file=sys.stderr)
     ranked = sorted(groups, key=lambda k: -len(groups[k]))
     common, common_trace = first[ranked[0]]
-    print(f"{args.runs} runs, {args.threads} threads, {args.load} busy {args.load_kind} processes of {args.load_threads} threads"
-          f" beside, env {env or 'unchanged'},"
-          f" {time.time() - t0:.0f} s")
+    print(f"{args.runs} runs, {args.threads} threads, {args.load} busy {args.load_kind} processes of"
+          f" {args.load_threads} threads beside, env {env or 'unchanged'}, {time.time() - t0:.0f} s")
     for key in ranked:
         w, trace = first[key]
         differ = [k for k in common if not (common[k] == w[k]).all()]
