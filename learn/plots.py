@@ -8,6 +8,7 @@ their 95% intervals (none from a single fold).
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 LABELS = {"grasp_error": "grasp error (novel objects)", "grasp_balanced_error": "grasp balanced error (novel objects)",
@@ -34,8 +35,10 @@ def _panels(summary: dict, figure: str):
 
 def _finish(plt, fig, summary: dict, title: str, path: Path) -> None:
     folds = max((len(p["folds"]) for p in summary["points"]), default=0)
-    fig.suptitle(f"{title}  ({summary['preset']} preset, grasp classes {summary['regime']}, "
-                 f"up to {folds} folds; bars: 95% interval)", fontsize=9)
+    text = (f"{title}  ({summary['preset']} preset, grasp classes {summary['regime']}, "
+            f"up to {folds} folds; bars: 95% interval)")
+    # about 15 characters of 9-point text per inch: a one-panel figure gets its title on two lines
+    fig.suptitle(textwrap.fill(text, width=int(15 * fig.get_figwidth())), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
