@@ -117,10 +117,10 @@ FIG7_MIXES = ((1.0, 0.0, 0.0), (0.5, 0.5, 0.0), (0.5, 0.0, 0.5), (0.625, 0.25, 0
               (0.5, 0.25, 0.25))  # (evaluated task, the other of grasp/push, poke), as in the paper's Fig. 7
 
 
-def points(figure: str, preset: Preset) -> list[Point]:
-    """The paper's grid of ``figure`` at ``preset``'s sizes."""
+def points(figure: str, preset: Preset, tasks: tuple[str, ...] = EVALUATED) -> list[Point]:
+    """The paper's grid of ``figure`` at ``preset``'s sizes, for the evaluated ``tasks``."""
     out = []
-    for task in EVALUATED:
+    for task in tasks:
         other = _other(task)
         if figure == "fig5":
             for total in preset.fig5_totals:
@@ -195,6 +195,11 @@ class Sweep:
     address: str | None = None
     """With --backend ray: the cluster to join (auto, HOST:6379 or ray://HOST:10001); every node
     must see --data and --out at the same path."""
+    task: tuple[str, ...] = EVALUATED
+    """Evaluated tasks: grasp, push or both."""
+    condition: tuple[str, ...] = ()
+    """Only these conditions, by the labels --plan prints (quoted, e.g. '50% push + 50% grasp');
+    each brings the baseline it is paired with. None given: every condition."""
 
     def __post_init__(self):
         if "all" in self.figures:
@@ -210,6 +215,14 @@ class Sweep:
             raise ValueError(f"--folds must be >= 1, got {self.folds}")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
+        if not self.task or any(t not in EVALUATED for t in self.task):
+            raise ValueError(f"--task must be among {', '.join(EVALUATED)}, got {' '.join(self.task) or 'none'}")
+        object.__setattr__(self, "task", tuple(t for t in EVALUATED if t in self.task))  # one order, no repeats
+        labels = {p.condition for f in self.figures for p in points(f, PRESETS[self.preset], self.task)}
+        unknown = [c for c in self.condition if c not in labels]
+        if unknown:
+            raise ValueError(f"unknown condition(s) {unknown} for {' '.join(self.figures)} evaluated on "
+                             f"{' and '.join(self.task)}; choose from: {'; '.join(sorted(labels))}")
         from pushgrasp.backends import check
 
         check(self.backend, self.address)
@@ -244,16 +257,29 @@ def run_key(cfg, fingerprint: list) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+def selected_points(sweep: Sweep) -> list[Point]:
+    """The points of the sweep's figures and evaluated tasks; with --condition, those
+    conditions and the baselines they are paired with."""
+    out = []
+    for figure in sweep.figures:
+        pts = points(figure, PRESETS[sweep.preset], sweep.task)
+        if sweep.condition:
+            keep = {(p.task, p.total, c) for p in pts if p.condition in sweep.condition
+                    for c in (p.condition, p.baseline) if c}
+            pts = [p for p in pts if (p.task, p.total, p.condition) in keep]
+        out += pts
+    return out
+
+
 def plan(sweep: Sweep) -> list[tuple[Point, int, str, object]]:
-    """(point, fold, run key, TrainConfig) for every point of the sweep's figures and fold."""
+    """(point, fold, run key, TrainConfig) for every selected point of the sweep and fold."""
     fingerprint = data_fingerprint(sweep.data)
     rows = []
-    for figure in sweep.figures:
-        for point in points(figure, PRESETS[sweep.preset]):
-            for fold in range(sweep.n_folds):
-                cfg = train_config(sweep, point.count, fold)
-                key = run_key(cfg, fingerprint)
-                rows.append((point, fold, key, dataclasses.replace(cfg, out=str(Path(sweep.out) / "runs" / key))))
+    for point in selected_points(sweep):
+        for fold in range(sweep.n_folds):
+            cfg = train_config(sweep, point.count, fold)
+            key = run_key(cfg, fingerprint)
+            rows.append((point, fold, key, dataclasses.replace(cfg, out=str(Path(sweep.out) / "runs" / key))))
     return rows
 
 
@@ -405,7 +431,7 @@ def summarise(sweep: Sweep, table: list[dict]) -> dict:
                     if m != metric and all(m in folds[f] and m in base[f] for f in common)}
         points_out.append(point)
     return {"preset": sweep.preset, "regime": sweep.regime, "headline": {t: HEADLINE[(t, sweep.regime)] for t in
-                                                                            EVALUATED},
+                                                                            sweep.task},
             "left_out": PRESETS[sweep.preset].left_out, "points": points_out, "verdicts": verdicts(points_out)}
 
 
@@ -438,7 +464,7 @@ def verdicts(pts: list[dict]) -> list[dict]:
                         "verdict": _verdict(p.get("paired")), "lowest_mean": lowest,
                         "difference": p.get("paired", {}).get("mean"), "ci95": p.get("paired", {}).get("ci95"),
                         "folds": p.get("paired", {}).get("n")})
-    for task in EVALUATED:
+    for task in dict.fromkeys(p["task"] for p in pts):
         mixes = {p["condition"]: p for p in pts if p["figure"] == "fig7" and p["task"] == task}
         if not mixes:
             continue
@@ -539,10 +565,13 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError, DatasetError) as err:
         print(f"reproduce: error: {err}", file=sys.stderr)
         return 2
+    drawn = []
     if table:
-        print(format_summary(json.loads((Path(a.out) / "summary.json").read_text())))
-    print(f"reproduce: {len(table)} rows -> {Path(a.out) / 'runs.csv'}, summary.json, "
-          f"{', '.join(f + '.png' for f in sweep.figures)}")
+        summary = json.loads((Path(a.out) / "summary.json").read_text())
+        print(format_summary(summary))
+        drawn = [f + ".png" for f in sweep.figures if any(p["figure"] == f for p in summary["points"])]
+    print(f"reproduce: {len(table)} rows -> {Path(a.out) / 'runs.csv'}" + "".join(f", {f}" for f in
+                                                                              (["summary.json"] if table else []) + drawn))
     return 0
 
 

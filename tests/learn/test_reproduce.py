@@ -72,6 +72,28 @@ def test_run_key_ignores_where_and_how_fast(data, tmp_path):
     assert keys[("grasp", "task-specific")] != keys[("push", "task-specific")]
 
 
+def test_a_sweep_narrowed_to_a_task_and_conditions_keeps_their_baselines(data, tmp_path):
+    sweep = R.Sweep(figures=("fig7",), data=(str(data),), out=str(tmp_path), preset="quick", task=("push",),
+                    condition=("62.5% push + 12.5% grasp + 25% poke", "50% push + 50% grasp"))
+    pts = R.selected_points(sweep)
+    assert [p.condition for p in pts] == ["100% push", "50% push + 50% grasp", "62.5% push + 12.5% grasp + 25% poke"]
+    assert all(p.task == "push" for p in pts)
+    # fig5's multitask label is the same for both tasks; each brings its own task's baseline
+    both = R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path), preset="quick",
+                   condition=("50% grasp + 50% push",))
+    pts = R.selected_points(both)
+    assert {(p.task, p.condition) for p in pts} == {(t, c) for t in ("grasp", "push")
+                                                    for c in ("task-specific", "50% grasp + 50% push")}
+    assert len(pts) == 2 * 2 * len(R.PRESETS["quick"].fig5_totals)
+    whole = R.Sweep(figures=("fig6",), data=(str(data),), out=str(tmp_path), preset="quick", task=("push", "grasp"))
+    assert R.selected_points(whole) == R.points("fig6", R.PRESETS["quick"])  # the default: everything
+    with pytest.raises(ValueError, match="unknown condition.*choose from"):
+        R.Sweep(figures=("fig7",), data=(str(data),), out=str(tmp_path), task=("push",),
+                condition=("100% grasp",))  # a grasp label in a push sweep
+    with pytest.raises(ValueError, match="--task"):
+        R.Sweep(figures=("fig7",), data=(str(data),), out=str(tmp_path), task=("poke",))
+
+
 def test_interval_and_verdicts():
     r = R.interval([1.0, 2.0, 3.0])
     assert r["mean"] == 2.0 and r["n"] == 3
@@ -91,6 +113,9 @@ def test_bad_sweeps_are_refused(data, tmp_path, capsys):
     assert R.main(["fig5", "--data", str(data), "--out", str(tmp_path / "q")]) == 2
     assert "asks for more grasp examples" in capsys.readouterr().err
     assert not list((tmp_path / "q").glob("runs/*/metrics.json"))
+    assert R.main(["fig7", "--data", str(data), "--out", str(tmp_path / "c"), "--task", "push",
+                   "--condition", "50% grasp + 50% push"]) == 2  # the push family's label is '50% push + ...'
+    assert "50% push + 50% grasp" in capsys.readouterr().err
 
 
 def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
