@@ -20,7 +20,7 @@ import dataclasses
 
 import numpy as np
 
-from pushgrasp.envs.workcell import HOME_Q, TCP_TO_TIP, Workcell
+from pushgrasp.envs.workcell import HOME_Q, TCP_TO_TIP, Workcell, min_jerk
 
 APPROACH_Z = 0.17  # m, tcp height before descending; fingertips then clear a 0.12 m object
 GRASP_TIP_Z = 0.0005  # m, height of the probe (the fingers' lowest point) when they close;
@@ -81,7 +81,7 @@ def yaw_of(quat: np.ndarray) -> float:
 
 def _descend_to(cell: Workcell, x: float, y: float, z: float, yaw: float, duration: float,
                 site: str = "tcp", straight: bool = False, catch_up: float = 0.06,
-                top_z: float = APPROACH_Z) -> np.ndarray:
+                top_z: float = APPROACH_Z, profile: np.ndarray | None = None) -> np.ndarray:
     """Place the arm above (x, y) with the tcp at ``top_z`` and move ``site`` down to z:
     between the two end postures in joint space, or on a vertical line in the table frame
     when ``straight`` (the gripper then sweeps only the column above its footprint)."""
@@ -94,7 +94,7 @@ def _descend_to(cell: Workcell, x: float, y: float, z: float, yaw: float, durati
                                    flip=flip)
     else:
         path = np.array([q_top, cell.solve_ik([x, y, z], yaw, seed=q_top, site=site, flip=flip)])
-    cell.follow(path, duration)
+    cell.follow(path, duration, profile=profile)
     cell.run(catch_up)  # let the servos catch up with the last target (~1 mm)
     return path[-1]
 
@@ -122,6 +122,12 @@ class GraspSchedule:
     clearance: float | None = None
     """Start the descent with the fingertips this far (m) above the object's top, not at
     APPROACH_Z, and shorten it to keep its speed (None: always from APPROACH_Z)."""
+    handover: float | None = None
+    """Play the descent's targets as ``descend`` times them only from where the fingertips
+    are this far (m) above the object's top; before, reach that target with the same speed
+    and acceleration in ``rush`` times fewer control ticks (None: the whole descent as timed)."""
+    rush: float = 2.0
+    """How many times fewer ticks the descent takes above the handover."""
 
     def descent(self, cell: Workcell, bottom: float) -> tuple[float, float]:
         """(tcp height the descent starts at, its duration s) for a descent to ``bottom``."""
@@ -129,6 +135,35 @@ class GraspSchedule:
             return APPROACH_Z, self.descend
         top = min(APPROACH_Z, max(bottom, cell.object_height() + self.clearance + TCP_TO_TIP))
         return top, self.descend * (top - bottom) / (APPROACH_Z - bottom)
+
+    def descent_profile(self, cell: Workcell, top: float, bottom: float, duration: float) -> np.ndarray | None:
+        """Path fraction of each control tick's target for a descent of the tcp from ``top``
+        to ``bottom`` (None: ``follow``'s min-jerk timing over ``duration``). With a
+        handover, the ticks whose fingertips stay ``handover`` above the object are replaced
+        by fewer, on a quintic that starts at rest and meets the min-jerk profile at the last
+        of them in position, speed and acceleration; the rest are the min-jerk ticks as they were."""
+        if self.handover is None:
+            return None
+        ticks = cell.control_ticks(duration)
+        tau = np.arange(1, ticks + 1) / ticks
+        s = min_jerk(tau)
+        tips = top - TCP_TO_TIP - s * (top - bottom)  # the tcp's height is nearly linear along the path
+        free = int(np.sum(tips >= cell.object_height() + self.handover))
+        m = max(1, int(np.ceil(free / self.rush)))
+        if free < 2 or m >= free:
+            return s
+        t1 = free / ticks
+        end = np.array([s[free - 1], (30 * t1**2 - 60 * t1**3 + 30 * t1**4) / ticks,
+                        (60 * t1 - 180 * t1**2 + 120 * t1**3) / ticks**2])  # per tick, per tick squared
+        while True:  # p(t) = c3 t^3 + c4 t^4 + c5 t^5 on [0, m]; more ticks if it would go back
+            a = np.array([[m**3, m**4, m**5], [3 * m**2, 4 * m**3, 5 * m**4], [6 * m, 12 * m**2, 20 * m**3]], float)
+            c = np.linalg.solve(a, end)
+            t = np.linspace(0, m, 64)
+            if np.all(3 * c[0] * t**2 + 4 * c[1] * t**3 + 5 * c[2] * t**4 >= 0) or m + 1 >= free:
+                break
+            m += 1
+        j = np.arange(1, m + 1, dtype=float)
+        return np.concatenate([c[0] * j**3 + c[1] * j**4 + c[2] * j**5, s[free:]])
 
     def settle_phases(self) -> tuple[float, float]:
         """(s the object is left after the drop, s more at most until it is at rest)."""
@@ -174,9 +209,10 @@ def grasp(cell: Workcell, x: float, y: float, theta: float,
     """
     z0 = cell.object_pose()[2]
     cell.gripper(cell.finger_open, duration=0.0)
-    top, descend = schedule.descent(cell, GRASP_TIP_Z + TCP_TO_TIP)
-    q = _descend_to(cell, x, y, GRASP_TIP_Z + TCP_TO_TIP, theta, duration=descend,
-                    catch_up=schedule.catch_up, top_z=top)
+    bottom = GRASP_TIP_Z + TCP_TO_TIP
+    top, descend = schedule.descent(cell, bottom)
+    q = _descend_to(cell, x, y, bottom, theta, duration=descend, catch_up=schedule.catch_up, top_z=top,
+                    profile=schedule.descent_profile(cell, top, bottom, descend))
     _close(cell, schedule)
     if schedule.early and cell.finger_opening() < CLOSED_FULLY:  # nothing between the pads
         outcome = _grasp_outcome(cell, z0)

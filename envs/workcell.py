@@ -81,6 +81,11 @@ def top_down_rotation(yaw: float) -> np.ndarray:
     return np.column_stack([[-s, c, 0.0], [c, s, 0.0], [0.0, 0.0, -1.0]])
 
 
+def min_jerk(s: np.ndarray) -> np.ndarray:
+    """Path fraction at time fractions ``s`` in [0, 1] of a min-jerk motion (rest to rest)."""
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
 def path_points(waypoints: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Points (len(s), D) at arc-length fractions ``s`` in [0, 1] along the polyline ``waypoints`` (K, D)."""
     seg = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
@@ -328,11 +333,12 @@ class Workcell:
 
     def follow(self, waypoints: np.ndarray, duration: float,
                on_tick: Callable[[], bool | None] | None = None, linear: bool = False,
-               tick_steps: int | None = None) -> bool:
+               tick_steps: int | None = None, profile: np.ndarray | None = None) -> bool:
         """Play joint waypoints (K, 7) rad back over ``duration`` s.
 
         Timing is min-jerk (smooth start and stop), or constant speed along the path when
-        ``linear``; the targets change every ``tick_steps`` physics steps.
+        ``linear``; the targets change every ``tick_steps`` physics steps. ``profile`` gives
+        the path fraction of each tick's target instead (``duration`` is then unused).
 
         The servos' targets move along the piecewise-linear joint path from the first to the
         last waypoint; the first should be where the targets are now. ``on_tick`` runs after
@@ -341,16 +347,23 @@ class Workcell:
         """
         waypoints = np.atleast_2d(waypoints)
         tick_steps = tick_steps or self.control_steps
-        ticks = max(1, int(round(duration / (tick_steps * self.model.opt.timestep))))
-        s = np.arange(1, ticks + 1) / ticks
-        if not linear:
-            s = 10 * s**3 - 15 * s**4 + 6 * s**5  # min-jerk
+        if profile is not None:
+            s = np.asarray(profile, float)
+        else:
+            ticks = self.control_ticks(duration, tick_steps)
+            s = np.arange(1, ticks + 1) / ticks
+            if not linear:
+                s = min_jerk(s)
         for q in path_points(waypoints, s):
             self.data.ctrl[self.arm_act] = q
             self.step(tick_steps)
             if on_tick is not None and on_tick():
                 return True
         return False
+
+    def control_ticks(self, duration: float, tick_steps: int | None = None) -> int:
+        """Control ticks ``follow`` plays a motion of ``duration`` s in."""
+        return max(1, int(round(duration / ((tick_steps or self.control_steps) * self.model.opt.timestep))))
 
     def gripper(self, opening: float, duration: float = 0.25) -> None:
         """Command each finger to ``opening`` m from the centre line, force-limited, and wait."""

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from pushgrasp.envs.primitives import APPROACH_Z, GRASP_TIP_Z, SCHEDULES, grasp, push
-from pushgrasp.envs.workcell import TCP_TO_TIP, IKError, Workcell
+from pushgrasp.envs.workcell import TCP_TO_TIP, IKError, Workcell, min_jerk
 
 CORNERS = [(-0.2, -0.2), (-0.2, 0.2), (0.2, -0.2), (0.2, 0.2), (0.0, 0.0)]
 
@@ -106,6 +106,38 @@ def test_a_descent_with_clearance_starts_above_the_object_at_the_same_speed(box)
         assert grasp(cell, 0.05, 0.05, 0.0, schedule).reason == "held"
         steps.append(cell.n_steps - n0)
     assert steps[0] - steps[1] == pytest.approx(cell.ticks(long.descend) - cell.ticks(duration), abs=2 * cell.control_steps)
+
+
+def test_a_handover_descent_rushes_only_the_ticks_above_the_object(box):
+    """With a handover the descent's ticks above the object (plus the margin) are replaced by
+    fewer, on a monotonic curve that meets the min-jerk profile where it hands over; the
+    ticks below are the min-jerk ticks unchanged, and the grasp still lifts the box."""
+    cell = Workcell(box)
+    cell.reset(np.random.default_rng(0), pose=(0.05, 0.05, 0.0))
+    bottom = GRASP_TIP_Z + TCP_TO_TIP
+    long = SCHEDULES["long"]
+    assert long.descent_profile(cell, APPROACH_Z, bottom, long.descend) is None
+    ticks = cell.control_ticks(long.descend)
+    timed = min_jerk(np.arange(1, ticks + 1) / ticks)
+    tips = APPROACH_Z - TCP_TO_TIP - timed * (APPROACH_Z - bottom)
+    free = int(np.sum(tips >= cell.object_height() + 0.02))
+    assert free >= 4  # the box is low: most of the descent is in free air
+    steps = []
+    for rush in (2.0, 3.0):
+        fast = dataclasses.replace(long, handover=0.02, rush=rush)
+        s = fast.descent_profile(cell, APPROACH_Z, bottom, long.descend)
+        m = len(s) - (ticks - free)
+        assert m == int(np.ceil(free / rush)) and len(s) < ticks
+        assert s[m - 1] == pytest.approx(timed[free - 1])  # where it hands over
+        np.testing.assert_array_equal(s[m:], timed[free:])  # the rest as timed
+        assert np.all(np.diff(np.concatenate([[0.0], s])) > 0)
+    for schedule in (long, dataclasses.replace(long, handover=0.02)):
+        cell.reset(np.random.default_rng(0), pose=(0.05, 0.05, 0.0))
+        n0 = cell.n_steps
+        assert grasp(cell, 0.05, 0.05, 0.0, schedule).reason == "held"
+        steps.append(cell.n_steps - n0)
+    saved = free - int(np.ceil(free / 2.0))
+    assert steps[0] - steps[1] == saved * cell.control_steps
 
 
 def test_touch_reads_squeeze_force(box):
