@@ -200,6 +200,8 @@ class Sweep:
     condition: tuple[str, ...] = ()
     """Only these conditions, by the labels --plan prints (quoted, e.g. '50% push + 50% grasp');
     each brings the baseline it is paired with. None given: every condition."""
+    total: tuple[int, ...] = ()
+    """Only the points at these total sizes. None given: every total of the preset."""
 
     def __post_init__(self):
         if "all" in self.figures:
@@ -218,7 +220,12 @@ class Sweep:
         if not self.task or any(t not in EVALUATED for t in self.task):
             raise ValueError(f"--task must be among {', '.join(EVALUATED)}, got {' '.join(self.task) or 'none'}")
         object.__setattr__(self, "task", tuple(t for t in EVALUATED if t in self.task))  # one order, no repeats
-        labels = {p.condition for f in self.figures for p in points(f, PRESETS[self.preset], self.task)}
+        every = [p for f in self.figures for p in points(f, PRESETS[self.preset], self.task)]
+        totals = sorted({p.total for p in every})
+        if any(t not in totals for t in self.total):
+            raise ValueError(f"--total {' '.join(map(str, self.total))}: {' '.join(self.figures)} at the "
+                             f"{self.preset} preset has the totals {' '.join(map(str, totals))}")
+        labels = {p.condition for p in every if not self.total or p.total in self.total}
         unknown = [c for c in self.condition if c not in labels]
         if unknown:
             raise ValueError(f"unknown condition(s) {unknown} for {' '.join(self.figures)} evaluated on "
@@ -258,11 +265,11 @@ def run_key(cfg, fingerprint: list) -> str:
 
 
 def selected_points(sweep: Sweep) -> list[Point]:
-    """The points of the sweep's figures and evaluated tasks; with --condition, those
+    """The points of the sweep's figures, evaluated tasks and totals; with --condition, those
     conditions and the baselines they are paired with."""
     out = []
     for figure in sweep.figures:
-        pts = points(figure, PRESETS[sweep.preset], sweep.task)
+        pts = [p for p in points(figure, PRESETS[sweep.preset], sweep.task) if not sweep.total or p.total in sweep.total]
         if sweep.condition:
             keep = {(p.task, p.total, c) for p in pts if p.condition in sweep.condition
                     for c in (p.condition, p.baseline) if c}

@@ -85,6 +85,12 @@ def test_a_sweep_narrowed_to_a_task_and_conditions_keeps_their_baselines(data, t
     assert {(p.task, p.condition) for p in pts} == {(t, c) for t in ("grasp", "push")
                                                     for c in ("task-specific", "50% grasp + 50% push")}
     assert len(pts) == 2 * 2 * len(R.PRESETS["quick"].fig5_totals)
+    at = R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path), preset="quick", task=("grasp",),
+                 total=(5000,))
+    assert [(p.total, p.condition) for p in R.selected_points(at)] == [(5000, "task-specific"),
+                                                                        (5000, "50% grasp + 50% push")]
+    with pytest.raises(ValueError, match="has the totals 1000 2500 5000 10000"):
+        R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path), total=(20000,))
     whole = R.Sweep(figures=("fig6",), data=(str(data),), out=str(tmp_path), preset="quick", task=("push", "grasp"))
     assert R.selected_points(whole) == R.points("fig6", R.PRESETS["quick"])  # the default: everything
     with pytest.raises(ValueError, match="unknown condition.*choose from"):
