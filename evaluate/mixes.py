@@ -8,7 +8,8 @@ at ``--total`` (and, with ``--fig7``, every Fig. 7 grasp mix), each the checkpoi
 validation AUC chose, grasp on the same seeded episodes. It prints, per model and pooled
 over folds, the success rate with its Wilson interval, and each mix's lead over the
 task-specific model: per fold with McNemar's p, and pooled with a 95% interval that
-resamples objects (their episodes together). Results go to
+resamples objects (their episodes together). ``--also OTHER`` adds another sweep's
+task-specific models, compared the same way. Results go to
 SWEEP/closed-loop-TOTAL-OBJECTS-SPLIT.json.
 """
 
@@ -56,11 +57,15 @@ class MixesConfig:
     """Seed of the evaluation episodes."""
     fig7: bool = False
     """Also Fig. 7's grasp mixes (when --total is its total)."""
+    also: tuple[str, ...] = ()
+    """Other sweep folders whose task-specific models at --total grasp the same episodes and are
+    compared with this sweep's the same way (e.g. the other class regime on the same data)."""
 
     def __post_init__(self):
-        if not (Path(self.sweep) / "runs.csv").is_file():
-            raise ValueError(f"{Path(self.sweep) / 'runs.csv'} does not exist; 'reproduce FIGURE --data DIR --out "
-                             f"{self.sweep} --summarise' writes it from the finished runs")
+        for sweep in (self.sweep, *self.also):
+            if not (Path(sweep) / "runs.csv").is_file():
+                raise ValueError(f"{Path(sweep) / 'runs.csv'} does not exist; 'reproduce FIGURE --data DIR --out "
+                                 f"{sweep} --summarise' writes it from the finished runs")
         if self.episodes < 1:
             raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
 
@@ -117,6 +122,11 @@ def run(cfg: MixesConfig) -> dict:
     """Evaluate every fold's models; writes SWEEP/closed-loop-TOTAL-OBJECTS-SPLIT.json, returns the report."""
     sweep = Path(cfg.sweep)
     found = models(sweep, cfg.total, cfg.fig7)
+    for other in map(Path, cfg.also):
+        theirs = models(other, cfg.total, False).get("task-specific")
+        if not theirs:
+            raise ValueError(f"{other / 'runs.csv'} has no finished task-specific grasp runs at total {cfg.total}")
+        found[f"task-specific, {other.name}"] = theirs
     if "task-specific" not in found or len(found) < 2:
         raise ValueError(f"{sweep / 'runs.csv'} has no finished task-specific and multitask grasp runs at "
                          f"total {cfg.total}")

@@ -179,6 +179,12 @@ def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
     lead = report["conditions"]["50% grasp + 50% push"]["lead"]
     ts, mt = (report["conditions"][c]["success_rate"] for c in ("task-specific", "50% grasp + 50% push"))
     assert lead["difference"] == pytest.approx(mt - ts) and report["conditions"]["task-specific"]["trials"] == 3
+    # another sweep's task-specific models on the same episodes: here the same models, so level
+    assert mixes(["--sweep", str(out), "--total", "32", "--episodes", "3", "--also", str(out)]) == 0
+    again = json.loads((out / "closed-loop-32-shipped-test.json").read_text())["conditions"]
+    assert again["task-specific, sweep"]["per_fold"] == again["task-specific"]["per_fold"]
+    assert again["task-specific, sweep"]["lead"]["difference"] == 0
+    assert mixes(["--sweep", str(out), "--total", "32", "--episodes", "3", "--also", str(tmp_path)]) == 2
     assert mixes(["--sweep", str(out), "--total", "999", "--episodes", "3"]) == 2
     assert mixes(["--sweep", str(tmp_path), "--total", "32", "--episodes", "3"]) == 2  # no runs.csv
 
