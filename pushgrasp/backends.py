@@ -68,6 +68,10 @@ def run_jobs(fn: Callable, jobs: Iterable, workers: int = 1, backend: str = "loc
         ctx = multiprocessing.get_context("spawn")
         with ctx.Pool(workers, initializer=_start, initargs=(init, initargs)) as pool:
             yield from pool.imap_unordered(functools.partial(_pool_job, fn), jobs)
+            # let the workers exit on their own: the pool's exit terminates them, which leaves
+            # the semaphores they made (tqdm's lock) for the resource tracker to warn about
+            pool.close()
+            pool.join()
 
 
 _START_ERROR: list = []  # in a pool worker: what its init raised, if it raised

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import trimesh
@@ -24,3 +25,13 @@ def box_object(folder: Path, size=(0.04, 0.06, 0.05), material: str = "wood") ->
     return ObjectEntry(object_id="box", split="test", visual=folder / "box.stl", parts=(folder / "box.stl",),
                        mass=props["mass"], com=tuple(props["com"]), fullinertia=tuple(props["fullinertia"]),
                        material=mat, extent=max(size), source="test box")
+
+
+def job_with_a_bar(job):
+    """A pool job that shows a progress bar, as collect's and train-mtl's workers do (the bar
+    leaves its lock, a semaphore, in the worker)."""
+    from tqdm import tqdm
+
+    for _ in tqdm(range(3), file=sys.stderr):
+        pass
+    return job
