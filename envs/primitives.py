@@ -123,9 +123,9 @@ class GraspSchedule:
     """Start the descent with the fingertips this far (m) above the object's top, not at
     APPROACH_Z, and shorten it to keep its speed (None: always from APPROACH_Z)."""
     handover: float | None = None
-    """Play the descent's targets as ``descend`` times them only from where the fingertips
-    are this far (m) above the object's top; before, reach that target with the same speed
-    and acceleration in ``rush`` times fewer control ticks (None: the whole descent as timed)."""
+    """Keep the descent's own timing only from where the fingertips are this far (m) above the
+    object's top, and reach that point in ``rush`` times fewer control ticks, arriving with
+    the same speed and acceleration (None: the whole descent as timed)."""
     rush: float = 2.0
     """How many times fewer ticks the descent takes above the handover."""
 
