@@ -220,12 +220,11 @@ class Sweep:
         if not self.task or any(t not in EVALUATED for t in self.task):
             raise ValueError(f"--task must be among {', '.join(EVALUATED)}, got {' '.join(self.task) or 'none'}")
         object.__setattr__(self, "task", tuple(t for t in EVALUATED if t in self.task))  # one order, no repeats
-        every = [p for f in self.figures for p in points(f, PRESETS[self.preset], self.task)]
-        totals = sorted({p.total for p in every})
+        totals = sorted({p.total for f in self.figures for p in points(f, PRESETS[self.preset], self.task)})
         if any(t not in totals for t in self.total):
             raise ValueError(f"--total {' '.join(map(str, self.total))}: {' '.join(self.figures)} at the "
                              f"{self.preset} preset has the totals {' '.join(map(str, totals))}")
-        labels = {p.condition for p in every if not self.total or p.total in self.total}
+        labels = {p.condition for p in grid(self)}
         unknown = [c for c in self.condition if c not in labels]
         if unknown:
             raise ValueError(f"unknown condition(s) {unknown} for {' '.join(self.figures)} evaluated on "
@@ -264,18 +263,20 @@ def run_key(cfg, fingerprint: list) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+def grid(sweep: Sweep) -> list[Point]:
+    """The points of the sweep's figures and evaluated tasks at its totals (every condition)."""
+    return [p for f in sweep.figures for p in points(f, PRESETS[sweep.preset], sweep.task)
+            if not sweep.total or p.total in sweep.total]
+
+
 def selected_points(sweep: Sweep) -> list[Point]:
-    """The points of the sweep's figures, evaluated tasks and totals; with --condition, those
-    conditions and the baselines they are paired with."""
-    out = []
-    for figure in sweep.figures:
-        pts = [p for p in points(figure, PRESETS[sweep.preset], sweep.task) if not sweep.total or p.total in sweep.total]
-        if sweep.condition:
-            keep = {(p.task, p.total, c) for p in pts if p.condition in sweep.condition
-                    for c in (p.condition, p.baseline) if c}
-            pts = [p for p in pts if (p.task, p.total, p.condition) in keep]
-        out += pts
-    return out
+    """The sweep's grid; with --condition, those conditions and the baselines they are paired with."""
+    pts = grid(sweep)
+    if not sweep.condition:
+        return pts
+    keep = {(p.figure, p.task, p.total, c) for p in pts if p.condition in sweep.condition
+            for c in (p.condition, p.baseline) if c}
+    return [p for p in pts if (p.figure, p.task, p.total, p.condition) in keep]
 
 
 def plan(sweep: Sweep) -> list[tuple[Point, int, str, object]]:
