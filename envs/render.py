@@ -1,12 +1,18 @@
-"""Offscreen rendering with one GL context per process shared by every workcell.
+"""Offscreen rendering with one GL context and one MjrContext per process, shared by every
+workcell.
 
     >>> r = OffscreenRenderer(model, 256, 256, "overhead")
     >>> rgb = r.rgb(data); depth = r.depth(data)
     >>> rgb, depth = r.rgb_depth(data)              # one draw for both
 
 mujoco.Renderer makes a GL context per instance (~150 ms on Mesa llvmpipe); a worker that
-meets dozens of objects would spend more time there than simulating. A context per
-process and an MjrContext per model (~10 ms) keep the per-object cost small.
+meets dozens of objects would spend more time there than simulating. An MjrContext per model
+costs 3 to 11 ms more and holds a 640 x 640 offscreen buffer, so a worker that meets hundreds
+of objects spent a fifth of its time making them (docs/benchmarks.md, "Peak memory"). The
+workcells differ only in their object's meshes, so one MjrContext serves them all: a renderer
+whose model is not the one the context last drew uploads its model's meshes first (tens of
+microseconds). A model the shared context cannot serve (textures, height fields, skins or
+flexes, or other visual settings) gets an MjrContext of its own.
 """
 
 from __future__ import annotations
@@ -26,6 +32,45 @@ def _gl() -> mujoco.GLContext:
     return _GL
 
 
+def _settings(model: mujoco.MjModel) -> tuple:
+    """What an MjrContext takes from its model besides the meshes: two models that agree here
+    and have no textures, height fields, skins or flexes draw alike through one context once
+    the meshes are uploaded."""
+    v = model.vis
+    return (repr(v.global_), repr(v.quality), repr(v.map), repr(v.rgba), float(model.stat.extent))
+
+
+def _shareable(model: mujoco.MjModel) -> bool:
+    return model.ntex == 0 and model.nhfield == 0 and model.nskin == 0 and model.nflex == 0
+
+
+class _SharedContext:
+    """The process's MjrContext for shareable models: made from the first model it serves (again
+    when a model has more meshes than it was made with, or other settings), holding the meshes
+    of the model it drew last."""
+
+    def __init__(self):
+        self.con: mujoco.MjrContext | None = None
+        self.settings, self.meshes, self.holds = None, 0, None
+
+    def serve(self, model: mujoco.MjModel) -> mujoco.MjrContext:
+        if self.holds is model:
+            return self.con
+        if self.con is None or model.nmesh > self.meshes or _settings(model) != self.settings:
+            if self.con is not None:
+                self.con.free()
+            self.con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
+            self.settings, self.meshes, self.holds = _settings(model), model.nmesh, model
+        else:  # the display lists past model.nmesh keep older meshes, which none of its geoms draws
+            for mesh in range(model.nmesh):
+                mujoco.mjr_uploadMesh(model, self.con, mesh)
+            self.holds = model
+        return self.con
+
+
+_SHARED = _SharedContext()
+
+
 class OffscreenRenderer:
     """Renders one model's named camera to RGB (uint8) and metric depth (m)."""
 
@@ -35,8 +80,8 @@ class OffscreenRenderer:
         _gl()
         self.model = model
         self.width, self.height = width, height
-        self.con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)
+        # Its own MjrContext only when the shared one cannot draw its model.
+        self._own = None if _shareable(model) else mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
         self.scene = mujoco.MjvScene(model, maxgeom=500)
         self.option = mujoco.MjvOption()
         self.cam = mujoco.MjvCamera()
@@ -46,11 +91,16 @@ class OffscreenRenderer:
         extent = model.stat.extent
         self.near, self.far = model.vis.map.znear * extent, model.vis.map.zfar * extent
 
+    @property
+    def con(self) -> mujoco.MjrContext:
+        return self._own or _SHARED.serve(self.model)
+
     def _draw(self, data: mujoco.MjData) -> None:
-        # Bind this context's own framebuffer: another renderer may have bound its own since.
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)
+        con = self.con
+        # Bind this context's framebuffer: another renderer may have bound its own since.
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
         mujoco.mjv_updateScene(self.model, data, self.option, None, self.cam, mujoco.mjtCatBit.mjCAT_ALL, self.scene)
-        mujoco.mjr_render(self.rect, self.scene, self.con)
+        mujoco.mjr_render(self.rect, self.scene, con)
 
     def rgb(self, data: mujoco.MjData) -> np.ndarray:
         """(H, W, 3) uint8, row 0 at the top."""
@@ -80,4 +130,6 @@ class OffscreenRenderer:
         return np.flipud(z).copy()
 
     def close(self) -> None:
-        self.con.free()
+        if self._own is not None:
+            self._own.free()
+            self._own = None

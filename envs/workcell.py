@@ -499,11 +499,12 @@ class Workcell:
             self._renderer = None
 
 
-# Workcells a process keeps (about 6 MB each with its renderer): the shipped set's 80 training
-# objects, so a collection on it rebuilds no workcell after its first pass (an episode draws its
-# object at random; with 16 kept most episodes rebuilt one, about 14 ms each on a slow CPU), and
-# memory stays bounded on larger sets (docs/benchmarks.md, "Peak memory").
-CACHED_WORKCELLS = 80
+# Workcells a process keeps (about 2.6 MB each; they draw through the process's one MjrContext):
+# three times the shipped set's 80 training objects, so a collection on a set of that size
+# rebuilds no workcell after its first pass (an episode draws its object at random), in the
+# memory that 80 workcells with an MjrContext each took; memory stays bounded on larger sets
+# (docs/benchmarks.md, "Peak memory").
+CACHED_WORKCELLS = 256
 
 
 class WorkcellCache:

@@ -182,6 +182,36 @@ def test_camera_sees_object_where_it_is(box):
     assert np.linalg.norm(centre - [0.1, -0.08]) < 0.005
 
 
+def test_workcells_that_share_the_process_mjrcontext_draw_as_with_contexts_of_their_own():
+    """Every workcell draws through one MjrContext, which uploads the meshes of the model it
+    draws when that changes (and is made again for a model with more meshes): the same images
+    as an MjrContext of each model's own, bit for bit, object after object and back."""
+    from pushgrasp.assets.index import load_objects
+    from pushgrasp.envs import render
+
+    objects = load_objects(None).split("train")[:8]
+    cells = [Workcell(obj) for obj in objects]
+    assert len({c.model.nmesh for c in cells}) > 2  # the shared context is made again, and uploads into
+    for c in cells:
+        c.reset(np.random.default_rng(0))
+
+    def draw(cell):
+        cell._frame = None  # draw again, not the kept frame
+        return cell.render_rgb_height()
+
+    order = [*range(len(cells)), 0, 5, 2]
+    shared = [draw(cells[k]) for k in order]
+    assert all(c.renderer._own is None for c in cells) and render._SHARED.meshes == max(c.model.nmesh for c in cells)
+    for c in cells:
+        c.renderer._own = mujoco.MjrContext(c.model, mujoco.mjtFontScale.mjFONTSCALE_50)
+    own = [draw(cells[k]) for k in order]
+    for (rgb, height), (rgb_own, height_own) in zip(shared, own):
+        assert np.array_equal(rgb, rgb_own) and np.array_equal(height, height_own)
+    assert not np.array_equal(shared[0][0], shared[1][0])  # the objects are in view
+    for c in cells:
+        c.close()
+
+
 def test_divergence_is_reported(box):
     from pushgrasp.envs.workcell import PhysicsError
 
