@@ -1,12 +1,17 @@
 #!/usr/bin/env bash
 # Collection speed of two checkouts of pushgrasp, measured side by side, alternating, twice:
-#   bash benchmarks/collect_side_by_side.sh OLD_TREE NEW_TREE TASK N
+#   bash benchmarks/collect_side_by_side.sh OLD_TREE NEW_TREE TASK N [COLLECT_ARGS...]
 # Each tree is a git worktree (e.g. `git worktree add ../old <commit>`); both run with this
 # checkout's .venv, each tree's own code (a tree with the `pushgrasp` package is installed,
 # without dependencies, into a folder of its own first), into a fresh output folder under $TMPDIR.
+# COLLECT_ARGS go to every collect (e.g. --objects SET --seed 7; a relative SET is resolved here).
 # Prints episodes/s, worker time over mj_step time and mj_step ms per written episode.
 set -euo pipefail
-old=$(realpath "$1"); new=$(realpath "$2"); task=$3; n=$4
+old=$(realpath "$1"); new=$(realpath "$2"); task=$3; n=$4; shift 4
+extra=()
+while [ $# -gt 0 ]; do
+  if [ "$1" = --objects ]; then extra+=("$1" "$(realpath "$2")"); shift 2; else extra+=("$1"); shift; fi
+done
 py="$(cd "$(dirname "$0")/.." && pwd)/.venv/bin/python"  # not resolved: the venv is known by this path
 out=$(mktemp -d)
 export MUJOCO_GL=${MUJOCO_GL:-egl}
@@ -28,7 +33,7 @@ cd "$out"  # not a checkout's root, where `python -m` would import that checkout
 for rep in 1 2; do
   for tree in "$old" "$new"; do
     rm -rf "$out/data"
-    run_collect "$tree" --task "$task" --n "$n" --out "$out/data" --workers 2 > /dev/null 2>&1
+    run_collect "$tree" --task "$task" --n "$n" --out "$out/data" --workers 2 "${extra[@]}" > /dev/null 2>&1
     "$py" -c "import json, sys; d = json.load(open(sys.argv[1])); print(sys.argv[2], sys.argv[3], \
 f\"{d['episodes_per_second']:.1f} episodes/s\", f\"{d['worker_time_over_physics']:.2f}x\", \
 f\"{d['physics_seconds'] / d['written'] * 1000:.2f} ms physics/episode\")" \

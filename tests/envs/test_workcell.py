@@ -205,7 +205,7 @@ def test_workcells_that_share_the_process_mjrcontext_draw_as_with_contexts_of_th
     for c in cells:
         c.renderer._own = mujoco.MjrContext(c.model, mujoco.mjtFontScale.mjFONTSCALE_50)
     own = [draw(cells[k]) for k in order]
-    for (rgb, height), (rgb_own, height_own) in zip(shared, own):
+    for (rgb, height), (rgb_own, height_own) in zip(shared, own, strict=True):
         assert np.array_equal(rgb, rgb_own) and np.array_equal(height, height_own)
     assert not np.array_equal(shared[0][0], shared[1][0])  # the objects are in view
     for c in cells:
