@@ -1,10 +1,13 @@
-"""Workcell speed: physics steps/s with an object, render ms, one scripted grasp's wall time.
+"""Workcell speed: physics steps/s with an object, render ms, one scripted grasp's wall time,
+and what a workcell for another object costs: its build, its first frame through the process's
+shared MjrContext (which uploads its meshes), and an MjrContext of its own, for comparison.
 
     $ .venv/bin/python benchmarks/workcell.py
 """
 
 import time
 
+import mujoco
 import numpy as np
 
 import pushgrasp
@@ -52,6 +55,26 @@ def main():
         return (time.perf_counter() - t) * 1000
 
     print(f"one scripted grasp: {median_of(one_grasp):.1f} ms wall (median of 5)")
+
+    build, first, later, own = [], [], [], []
+    for other in load_objects().split("train")[:30]:
+        t = time.perf_counter()
+        c = Workcell(other)
+        build.append(time.perf_counter() - t)
+        c.reset(np.random.default_rng(0))
+        for kept in (first, later):  # the first frame uploads the object's meshes, the second does not
+            c._frame = None
+            t = time.perf_counter()
+            c.render_rgb_height()
+            kept.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        mujoco.MjrContext(c.model, mujoco.mjtFontScale.mjFONTSCALE_50).free()
+        own.append(time.perf_counter() - t)
+        c.close()
+    ms = {k: 1000 * float(np.median(v)) for k, v in
+          {"build": build, "first": first, "later": later, "own": own}.items()}
+    print(f"another object's workcell (median of 30): build {ms['build']:.2f} ms; first frame {ms['first']:.2f} ms "
+          f"against {ms['later']:.2f} for a later one; an MjrContext of its own would cost {ms['own']:.2f} ms more")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
 """Offscreen rendering with one GL context and one MjrContext per process, shared by every
-workcell.
+workcell (and one MjvScene, filled anew for each draw).
 
     >>> r = OffscreenRenderer(model, 256, 256, "overhead")
     >>> rgb = r.rgb(data); depth = r.depth(data)
@@ -11,8 +11,9 @@ costs 3 to 11 ms more and holds a 640 x 640 offscreen buffer, so a worker that m
 of objects spent a fifth of its time making them (docs/benchmarks.md, "Peak memory"). The
 workcells differ only in their object's meshes, so one MjrContext serves them all: a renderer
 whose model is not the one the context last drew uploads its model's meshes first (tens of
-microseconds). A model the shared context cannot serve (textures, height fields, skins or
-flexes, or other visual settings) gets an MjrContext of its own.
+microseconds). A model the shared context cannot serve (materials, textures, height fields,
+skins or flexes) gets an MjrContext of its own, and one with other visual settings makes the
+shared one again.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import numpy as np
 
 _GL: mujoco.GLContext | None = None
 _MAX_SIZE = 640  # px, the offscreen buffer of scene.xml (visual/global offwidth)
+_MAX_GEOMS = 500  # a scene's room for geoms: the workcell draws about 25
 
 
 def _gl() -> mujoco.GLContext:
@@ -33,24 +35,28 @@ def _gl() -> mujoco.GLContext:
 
 
 def _settings(model: mujoco.MjModel) -> tuple:
-    """What an MjrContext takes from its model besides the meshes: two models that agree here
-    and have no textures, height fields, skins or flexes draw alike through one context once
-    the meshes are uploaded."""
-    v = model.vis
-    return (repr(v.global_), repr(v.quality), repr(v.map), repr(v.rgba), float(model.stat.extent))
+    """What mjr_makeContext takes from its model besides meshes, materials, textures, height
+    fields, skins and flexes: two models that agree here and have none of the last five draw
+    alike through one context once their meshes are uploaded."""
+    g, q, m = model.vis.global_, model.vis.quality, model.vis.map
+    planes = model.geom_size[model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE]  # each plane's grid is a list
+    return (g.offwidth, g.offheight, g.linewidth, q.offsamples, q.shadowsize, q.numslices, q.numstacks,
+            q.numquads, m.fogstart, m.fogend, m.shadowclip, m.shadowscale, m.zfar, *model.vis.rgba.fog,
+            model.stat.extent, planes.tobytes())
 
 
 def _shareable(model: mujoco.MjModel) -> bool:
-    return model.ntex == 0 and model.nhfield == 0 and model.nskin == 0 and model.nflex == 0
+    return not (model.nmat or model.ntex or model.nhfield or model.nskin or model.nflex)
 
 
 class _SharedContext:
-    """The process's MjrContext for shareable models: made from the first model it serves (again
-    when a model has more meshes than it was made with, or other settings), holding the meshes
-    of the model it drew last."""
+    """The process's MjrContext and MjvScene for shareable models: made from the first model it
+    serves (again when a model has more meshes than it was made with, or other settings),
+    holding the meshes of the model it drew last. The scene is filled anew for every draw."""
 
     def __init__(self):
         self.con: mujoco.MjrContext | None = None
+        self.scene: mujoco.MjvScene | None = None
         self.settings, self.meshes, self.holds = None, 0, None
 
     def serve(self, model: mujoco.MjModel) -> mujoco.MjrContext:
@@ -60,6 +66,7 @@ class _SharedContext:
             if self.con is not None:
                 self.con.free()
             self.con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
+            self.scene = self.scene or mujoco.MjvScene(model, maxgeom=_MAX_GEOMS)
             self.settings, self.meshes, self.holds = _settings(model), model.nmesh, model
         else:  # the display lists past model.nmesh keep older meshes, which none of its geoms draws
             for mesh in range(model.nmesh):
@@ -80,9 +87,10 @@ class OffscreenRenderer:
         _gl()
         self.model = model
         self.width, self.height = width, height
-        # Its own MjrContext only when the shared one cannot draw its model.
-        self._own = None if _shareable(model) else mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
-        self.scene = mujoco.MjvScene(model, maxgeom=500)
+        # An MjrContext and MjvScene of its own only when the shared ones cannot draw its model.
+        shared = _shareable(model)
+        self._own = None if shared else mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
+        self._scene = None if shared else mujoco.MjvScene(model, maxgeom=_MAX_GEOMS)
         self.option = mujoco.MjvOption()
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
@@ -93,14 +101,15 @@ class OffscreenRenderer:
 
     @property
     def con(self) -> mujoco.MjrContext:
-        return self._own or _SHARED.serve(self.model)
+        return self._own if self._own is not None else _SHARED.serve(self.model)
 
     def _draw(self, data: mujoco.MjData) -> None:
         con = self.con
+        scene = self._scene if self._scene is not None else _SHARED.scene
         # Bind this context's framebuffer: another renderer may have bound its own since.
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
-        mujoco.mjv_updateScene(self.model, data, self.option, None, self.cam, mujoco.mjtCatBit.mjCAT_ALL, self.scene)
-        mujoco.mjr_render(self.rect, self.scene, con)
+        mujoco.mjv_updateScene(self.model, data, self.option, None, self.cam, mujoco.mjtCatBit.mjCAT_ALL, scene)
+        mujoco.mjr_render(self.rect, scene, con)
 
     def rgb(self, data: mujoco.MjData) -> np.ndarray:
         """(H, W, 3) uint8, row 0 at the top."""
