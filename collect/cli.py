@@ -83,6 +83,10 @@ class CollectConfig:
     """Grasp only: a train-mtl run (or checkpoint) whose grasp head picks each grasp, the best of
     its candidate points x 18 angles, instead of a random one. A second stage of data, in
     which the model's confident mistakes become training examples."""
+    keep_workcells: int | None = None
+    """Workcells each worker keeps built (default 256, about 2.6 MB each): on a set of more
+    training objects, a workcell closed to stay within the bound is built again when its object
+    comes back (the summary's workcells_built). Does not change the data."""
 
     def __post_init__(self):
         from pushgrasp.dataset.schema import MODALITIES, TASKS
@@ -97,6 +101,8 @@ class CollectConfig:
             raise ValueError(f"--workers must be >= 0 (0 = one per core), got {self.workers}")
         if self.shard_size < 1:
             raise ValueError(f"--shard-size must be at least 1, got {self.shard_size}")
+        if self.keep_workcells is not None and self.keep_workcells < 1:
+            raise ValueError(f"--keep-workcells must be at least 1, got {self.keep_workcells}")
         from pushgrasp.envs.appearance import APPEARANCES
         from pushgrasp.envs.primitives import SCHEDULES
 
@@ -120,6 +126,9 @@ class CollectConfig:
                 raise ValueError("--workers sets processes; --backend warp runs one process of --worlds worlds")
             if self.address is not None:
                 raise ValueError("--address names a Ray cluster; use it with --backend ray")
+            if self.keep_workcells is not None:
+                raise ValueError("--keep-workcells bounds each worker's workcells; --backend warp keeps every "
+                                 "object's, which its worlds share")
             return
         from pushgrasp.backends import check
 
@@ -132,7 +141,7 @@ class CollectConfig:
         from pushgrasp.assets.index import load_objects
 
         d = dataclasses.asdict(self)
-        for k in ("n", "out", "workers", "address", "overwrite", "worlds", "device"):  # n: a larger --n extends the same episodes
+        for k in ("n", "out", "workers", "address", "overwrite", "worlds", "device", "keep_workcells"):  # n: a larger --n extends the same episodes
             d.pop(k)
         if d["backend"] != "warp":  # the other backends run the same C MuJoCo: the same data
             d.pop("backend")
@@ -153,14 +162,14 @@ _WORKER: dict = {}
 
 
 def _init_worker(objects_root: str | None, split: str, task: str, model: str | None = None,
-                 schedule: str = "long", modality: str = "rgb") -> None:
+                 schedule: str = "long", modality: str = "rgb", keep_workcells: int | None = None) -> None:
     from pushgrasp.assets.index import load_objects
     from pushgrasp.envs.workcell import Workcell, WorkcellCache
 
     if multiprocessing.parent_process() is not None:  # a pool worker: Ctrl-C is the driver's to handle
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORKER["objects"] = load_objects(objects_root).split(split)
-    _WORKER["cells"] = WorkcellCache()
+    _WORKER["cells"] = WorkcellCache(keep_workcells)
     _WORKER["identity"] = Workcell(None).identity()  # the scene without an object: the same for every shard
     _WORKER["policy"] = _policy(task, model)
     from pushgrasp.envs.primitives import SCHEDULES
@@ -235,6 +244,7 @@ def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
 
     first = index * cfg.shard_size
     outcomes, step_s, steps = [], 0.0, 0
+    built = _WORKER["cells"].built
     t0 = time.perf_counter()
     for i in range(first, first + _expected_episodes(cfg, index)):
         seed, rng, k = _draw_episode(cfg, i)
@@ -248,7 +258,8 @@ def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
             step_s += cell.step_seconds - s0
             steps += cell.n_steps - n0
     return _write_shard(cfg, index, out, fields, outcomes,
-                        {"seconds": time.perf_counter() - t0, "step_seconds": step_s, "physics_steps": steps})
+                        {"seconds": time.perf_counter() - t0, "step_seconds": step_s, "physics_steps": steps,
+                         "workcells_built": _WORKER["cells"].built - built})
 
 
 def _run_shards_in_worlds(cfg: CollectConfig, todo: list[int], out: str, fields: dict) -> Iterator[dict]:
@@ -259,7 +270,7 @@ def _run_shards_in_worlds(cfg: CollectConfig, todo: list[int], out: str, fields:
     from pushgrasp.envs.workcell import WorkcellCache
     from pushgrasp.episodes.tasks import Discard
 
-    _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality)
+    _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality, cfg.keep_workcells)
     worlds = BatchedWorkcells(_WORKER["objects"], cfg.worlds, cfg.device)
     cells = WorkcellCache(len(_WORKER["objects"]))  # every object's workcell kept: worlds' views share them
     episodes = [i for index in todo for i in range(index * cfg.shard_size,
@@ -432,6 +443,8 @@ def _summary(cfg: CollectConfig, fields: dict, results: list[dict], done: list[d
         "physics_seconds": sum(r["step_seconds"] for r in ran),
         "physics_steps_per_episode": sum(r["physics_steps"] for r in ran) / ran_episodes if ran_episodes else None,
         "worker_seconds": sum(r["seconds"] for r in ran), "workers": workers, "backend": cfg.backend,
+        # workcells the workers built (once per object met, and again per object met after its was closed)
+        "workcells_built": sum(r.get("workcells_built", 0) for r in ran),
         # the physics' version: datasets of another MuJoCo are other data (docs/benchmarks.md, "MuJoCo 4.1")
         "mujoco": installed_version("mujoco"),
         "config": fields,
@@ -487,7 +500,8 @@ def _collect(cfg: CollectConfig, out: Path, fields: dict) -> dict:
     else:
         shards = run_jobs(_run_shard, [(cfg, i, str(out), fields) for i in todo], workers, cfg.backend, cfg.address,
                           init=_init_worker,
-                          initargs=(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality))
+                          initargs=(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality,
+                                    cfg.keep_workcells))
     for r in shards:
         record(r)
     bar.close()

@@ -510,15 +510,19 @@ CACHED_WORKCELLS = 256
 class WorkcellCache:
     """The workcells of the objects met last, at most ``size``: ``cache.get(obj)`` builds one on a
     miss and closes the least recently used beyond the bound. A rebuilt workcell behaves as the
-    one it replaces (``reset`` sets its whole state), so the bound changes no result."""
+    one it replaces (``reset`` sets its whole state), so the bound changes no result. ``built``
+    counts the workcells it has built."""
 
     def __init__(self, size: int | None = None):
         import collections
 
-        self.size, self.cells = size or CACHED_WORKCELLS, collections.OrderedDict()
+        self.size, self.cells, self.built = size or CACHED_WORKCELLS, collections.OrderedDict(), 0
 
     def get(self, obj: ObjectEntry) -> Workcell:
-        cell = self.cells.pop(obj.object_id, None) or Workcell(obj)
+        cell = self.cells.pop(obj.object_id, None)
+        if cell is None:
+            cell = Workcell(obj)
+            self.built += 1
         self.cells[obj.object_id] = cell
         while len(self.cells) > self.size:
             self.cells.popitem(last=False)[1].close()

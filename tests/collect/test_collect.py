@@ -149,6 +149,7 @@ def test_a_shard_shorter_than_it_says_is_collected_again(tmp_path):
     (["--task", "grasp", "--n", "0"], "--n must be at least 1"),
     (["--task", "lift", "--n", "3"], "unknown task"),
     (["--task", "grasp", "--n", "3", "--out", "/proc/forbidden"], "cannot write"),
+    (["--task", "grasp", "--n", "3", "--keep-workcells", "0"], "--keep-workcells must be at least 1"),
 ])
 def test_bad_input_exits_nonzero(argv, message, capsys):
     assert main(argv) == 2
@@ -283,17 +284,19 @@ def test_an_object_that_does_not_compile_is_named(tmp_path, box, capsys):
     assert "objects.json is not a readable object index" in capsys.readouterr().err
 
 
-def test_a_bounded_workcell_cache_changes_no_data(tmp_path, monkeypatch):
-    """Workcells beyond the bound are closed and rebuilt when their object comes back."""
-    import pushgrasp.envs.workcell as W
-
-    _collect(tmp_path / "kept", "grasp", n=12, shard_size=12)
-    monkeypatch.setattr(W, "CACHED_WORKCELLS", 1)
-    _collect(tmp_path / "rebuilt", "grasp", n=12, shard_size=12)
+def test_a_bounded_workcell_cache_changes_no_data(tmp_path):
+    """Workcells beyond the bound (--keep-workcells) are closed and built again when their object
+    comes back; the summary counts the builds."""
+    kept = _collect(tmp_path / "kept", "grasp", n=12, shard_size=12)
+    rebuilt = _collect(tmp_path / "rebuilt", "grasp", n=12, shard_size=12, keep_workcells=1)
     a, b = load_task([tmp_path / "kept"], "grasp", "train"), load_task([tmp_path / "rebuilt"], "grasp", "train")
-    assert len(set(a[S.OBJECT_ID])) > 3  # the objects change from episode to episode
+    objects = a[S.OBJECT_ID]
+    assert len(set(objects)) > 3  # the objects change from episode to episode
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert kept["written"] == 12  # no discarded episode: every object met is in the rows, in episode order
+    assert kept["workcells_built"] == len(set(objects))
+    assert rebuilt["workcells_built"] == 1 + int(np.sum(objects[1:] != objects[:-1])) > kept["workcells_built"]
 
 
 def test_a_full_disk_ends_in_an_error_line(tmp_path, monkeypatch, capsys):
