@@ -10,7 +10,7 @@ meets dozens of objects would spend more time there than simulating. An MjrConte
 costs 3 to 11 ms more and holds a 640 x 640 offscreen buffer, so a worker that meets hundreds
 of objects spent a fifth of its time making them (docs/benchmarks.md, "Peak memory"). The
 workcells differ only in their object's meshes, so one MjrContext serves them all: a renderer
-whose model is not the one the context last drew uploads its model's meshes first (tens of
+whose model is not the one the context last drew uploads the meshes it draws first (tens of
 microseconds). A model the shared context cannot serve (materials, textures, height fields,
 skins or flexes) gets an MjrContext of its own, and one with other visual settings makes the
 shared one again.
@@ -52,26 +52,29 @@ def _shareable(model: mujoco.MjModel) -> bool:
 class _SharedContext:
     """The process's MjrContext and MjvScene for shareable models: made from the first model it
     serves (again when a model has more meshes than it was made with, or other settings),
-    holding the meshes of the model it drew last. The scene is filled anew for every draw."""
+    holding the meshes a renderer draws of the model it drew last. The scene is filled anew
+    for every draw."""
 
     def __init__(self):
         self.con: mujoco.MjrContext | None = None
         self.scene: mujoco.MjvScene | None = None
-        self.settings, self.meshes, self.holds = None, 0, None
+        self.settings, self.meshes = None, 0
+        self.model, self.uploaded = None, frozenset()  # whose meshes the display lists hold
 
-    def serve(self, model: mujoco.MjModel) -> mujoco.MjrContext:
-        if self.holds is model:
+    def serve(self, model: mujoco.MjModel, settings: tuple, drawn: frozenset) -> mujoco.MjrContext:
+        if self.model is model and drawn <= self.uploaded:
             return self.con
-        if self.con is None or model.nmesh > self.meshes or _settings(model) != self.settings:
+        if self.con is None or model.nmesh > self.meshes or settings != self.settings:
             if self.con is not None:
                 self.con.free()
             self.con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
             self.scene = self.scene or mujoco.MjvScene(model, maxgeom=_MAX_GEOMS)
-            self.settings, self.meshes, self.holds = _settings(model), model.nmesh, model
-        else:  # the display lists past model.nmesh keep older meshes, which none of its geoms draws
-            for mesh in range(model.nmesh):
+            self.settings, self.meshes, self.uploaded = settings, model.nmesh, frozenset(range(model.nmesh))
+        else:  # the other display lists keep older meshes, which none of the geoms drawn uses
+            for mesh in drawn:
                 mujoco.mjr_uploadMesh(model, self.con, mesh)
-            self.holds = model
+            self.uploaded = drawn
+        self.model = model
         return self.con
 
 
@@ -91,6 +94,9 @@ class OffscreenRenderer:
         shared = _shareable(model)
         self._own = None if shared else mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
         self._scene = None if shared else mujoco.MjvScene(model, maxgeom=_MAX_GEOMS)
+        self._settings = _settings(model) if shared else None  # taken once: none of them changes while it draws
+        meshes = model.geom_type == mujoco.mjtGeom.mjGEOM_MESH
+        self._mesh_geoms = (model.geom_dataid[meshes], np.clip(model.geom_group[meshes], 0, mujoco.mjNGROUP - 1))
         self.option = mujoco.MjvOption()
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
@@ -99,38 +105,44 @@ class OffscreenRenderer:
         extent = model.stat.extent
         self.near, self.far = model.vis.map.znear * extent, model.vis.map.zfar * extent
 
-    @property
-    def con(self) -> mujoco.MjrContext:
-        return self._own if self._own is not None else _SHARED.serve(self.model)
+    def _context(self) -> mujoco.MjrContext:
+        if self._own is not None:
+            return self._own
+        # The meshes of the geoms in the groups it shows (the workcell's object: its visual mesh;
+        # its convex parts are a hidden group): the ones the shared context must hold.
+        ids, groups = self._mesh_geoms
+        drawn = frozenset(ids[np.asarray(self.option.geomgroup, bool)[groups]].tolist())
+        return _SHARED.serve(self.model, self._settings, drawn)
 
-    def _draw(self, data: mujoco.MjData) -> None:
-        con = self.con
+    def _draw(self, data: mujoco.MjData) -> mujoco.MjrContext:
+        con = self._context()
         scene = self._scene if self._scene is not None else _SHARED.scene
         # Bind this context's framebuffer: another renderer may have bound its own since.
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
         mujoco.mjv_updateScene(self.model, data, self.option, None, self.cam, mujoco.mjtCatBit.mjCAT_ALL, scene)
         mujoco.mjr_render(self.rect, scene, con)
+        return con
 
     def rgb(self, data: mujoco.MjData) -> np.ndarray:
         """(H, W, 3) uint8, row 0 at the top."""
-        self._draw(data)
+        con = self._draw(data)
         out = np.empty((self.height, self.width, 3), dtype=np.uint8)
-        mujoco.mjr_readPixels(out, None, self.rect, self.con)
+        mujoco.mjr_readPixels(out, None, self.rect, con)
         return np.flipud(out).copy()
 
     def depth(self, data: mujoco.MjData) -> np.ndarray:
         """(H, W) float32 distance along the optical axis, m, row 0 at the top."""
-        self._draw(data)
+        con = self._draw(data)
         buf = np.empty((self.height, self.width), dtype=np.float32)
-        mujoco.mjr_readPixels(None, buf, self.rect, self.con)
+        mujoco.mjr_readPixels(None, buf, self.rect, con)
         return self._metric(buf)
 
     def rgb_depth(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Both of the above from a single draw."""
-        self._draw(data)
+        con = self._draw(data)
         out = np.empty((self.height, self.width, 3), dtype=np.uint8)
         buf = np.empty((self.height, self.width), dtype=np.float32)
-        mujoco.mjr_readPixels(out, buf, self.rect, self.con)
+        mujoco.mjr_readPixels(out, buf, self.rect, con)
         return np.flipud(out).copy(), self._metric(buf)
 
     def _metric(self, buf: np.ndarray) -> np.ndarray:

@@ -199,12 +199,22 @@ def test_workcells_that_share_the_process_mjrcontext_draw_as_with_contexts_of_th
         cell._frame = None  # draw again, not the kept frame
         return cell.render_rgb_height()
 
-    order = [*range(len(cells)), 0, 5, 2]
-    shared = [draw(cells[k]) for k in order]
+    def parts(cell, on):  # whether the renderer also shows the convex parts (a hidden group)
+        cell.renderer.option.geomgroup[3] = int(on)
+
+    def sequence():
+        frames = [draw(cells[k]) for k in [*range(len(cells)), 0, 5, 2, 1]]
+        parts(cells[1], True)  # the model the context holds, now drawing meshes it has not uploaded
+        frames += [draw(cells[1]), draw(cells[3]), draw(cells[1])]
+        parts(cells[1], False)
+        return frames
+
+    shared = sequence()
     assert all(c.renderer._own is None for c in cells) and render._SHARED.meshes == max(c.model.nmesh for c in cells)
     for c in cells:
         c.renderer._own = mujoco.MjrContext(c.model, mujoco.mjtFontScale.mjFONTSCALE_50)
-    own = [draw(cells[k]) for k in order]
+    own = sequence()
+    assert not np.array_equal(shared[-3][0], shared[-4][0])  # the parts show
     for (rgb, height), (rgb_own, height_own) in zip(shared, own, strict=True):
         assert np.array_equal(rgb, rgb_own) and np.array_equal(height, height_own)
     assert not np.array_equal(shared[0][0], shared[1][0])  # the objects are in view
