@@ -182,13 +182,14 @@ def test_camera_sees_object_where_it_is(box):
     assert np.linalg.norm(centre - [0.1, -0.08]) < 0.005
 
 
-def test_workcells_that_share_the_process_mjrcontext_draw_as_with_contexts_of_their_own():
-    """Every workcell draws through one MjrContext, which uploads the meshes of the model it
-    draws when that changes (and is made again for a model with more meshes): the same images
+def test_workcells_that_share_the_process_mjrcontext_draw_as_with_contexts_of_their_own(monkeypatch):
+    """Every workcell draws through one MjrContext, which uploads the meshes a renderer draws
+    when the model changes (and is made again for a model with more meshes): the same images
     as an MjrContext of each model's own, bit for bit, object after object and back."""
     from pushgrasp.assets.index import load_objects
     from pushgrasp.envs import render
 
+    monkeypatch.setattr(render, "_SHARED", render._SharedContext())  # not the one earlier tests made
     objects = load_objects(None).split("train")[:8]
     cells = [Workcell(obj) for obj in objects]
     assert len({c.model.nmesh for c in cells}) > 2  # the shared context is made again, and uploads into
