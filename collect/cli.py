@@ -270,7 +270,7 @@ def _run_shards_in_worlds(cfg: CollectConfig, todo: list[int], out: str, fields:
     from pushgrasp.envs.workcell import WorkcellCache
     from pushgrasp.episodes.tasks import Discard
 
-    _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality, cfg.keep_workcells)
+    _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality)
     worlds = BatchedWorkcells(_WORKER["objects"], cfg.worlds, cfg.device)
     cells = WorkcellCache(len(_WORKER["objects"]))  # every object's workcell kept: worlds' views share them
     episodes = [i for index in todo for i in range(index * cfg.shard_size,

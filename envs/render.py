@@ -68,7 +68,8 @@ class _SharedContext:
             if self.con is not None:
                 self.con.free()
             self.con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
-            self.scene = self.scene or mujoco.MjvScene(model, maxgeom=_MAX_GEOMS)
+            if self.scene is None:  # filled anew by every draw, so it outlives the contexts
+                self.scene = mujoco.MjvScene(model, maxgeom=_MAX_GEOMS)
             self.settings, self.meshes, self.uploaded = settings, model.nmesh, frozenset(range(model.nmesh))
         else:  # the other display lists keep older meshes, which none of the geoms drawn uses
             for mesh in drawn:
