@@ -84,9 +84,10 @@ class CollectConfig:
     its candidate points x 18 angles, instead of a random one. A second stage of data, in
     which the model's confident mistakes become training examples."""
     keep_workcells: int | None = None
-    """Workcells each worker keeps built (default 256, about 2.6 MB each): on a set of more
-    training objects, a workcell closed to stay within the bound is built again when its object
-    comes back (the summary's workcells_built). Does not change the data."""
+    """Workcells each worker keeps built, about 2.6 MB each (default: one per object of the
+    split, as long as all workers' fit in a quarter of the machine's memory, and at least 256).
+    A workcell closed to stay within the bound is built again when its object comes back (the
+    summary's workcells_built). Does not change the data."""
 
     def __post_init__(self):
         from pushgrasp.dataset.schema import MODALITIES, TASKS
@@ -162,14 +163,18 @@ _WORKER: dict = {}
 
 
 def _init_worker(objects_root: str | None, split: str, task: str, model: str | None = None,
-                 schedule: str = "long", modality: str = "rgb", keep_workcells: int | None = None) -> None:
+                 schedule: str = "long", modality: str = "rgb", keep_workcells: int | None = None,
+                 processes: int | None = None) -> None:
+    """A worker's set-up. ``processes``: how many workers share this machine (None: one per core,
+    as a Ray node runs them), for the default bound on workcells."""
     from pushgrasp.assets.index import load_objects
-    from pushgrasp.envs.workcell import Workcell, WorkcellCache
+    from pushgrasp.envs.workcell import Workcell, WorkcellCache, workcell_bound
 
     if multiprocessing.parent_process() is not None:  # a pool worker: Ctrl-C is the driver's to handle
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORKER["objects"] = load_objects(objects_root).split(split)
-    _WORKER["cells"] = WorkcellCache(keep_workcells)
+    _WORKER["cells"] = WorkcellCache(keep_workcells or workcell_bound(len(_WORKER["objects"]),
+                                                                      processes or os.cpu_count() or 1))
     _WORKER["identity"] = Workcell(None).identity()  # the scene without an object: the same for every shard
     _WORKER["policy"] = _policy(task, model)
     from pushgrasp.envs.primitives import SCHEDULES
@@ -501,7 +506,7 @@ def _collect(cfg: CollectConfig, out: Path, fields: dict) -> dict:
         shards = run_jobs(_run_shard, [(cfg, i, str(out), fields) for i in todo], workers, cfg.backend, cfg.address,
                           init=_init_worker,
                           initargs=(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality,
-                                    cfg.keep_workcells))
+                                    cfg.keep_workcells, workers if cfg.backend == "local" else None))
     for r in shards:
         record(r)
     bar.close()

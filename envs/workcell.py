@@ -499,12 +499,26 @@ class Workcell:
             self._renderer = None
 
 
-# Workcells a process keeps (about 2.6 MB each; they draw through the process's one MjrContext):
-# three times the shipped set's 80 training objects, so a collection on a set of that size
-# rebuilds no workcell after its first pass (an episode draws its object at random), in the
-# memory that 80 workcells with an MjrContext each took; memory stays bounded on larger sets
-# (docs/benchmarks.md, "Peak memory").
+# Workcells a process keeps at least (about 2.6 MB each; they draw through the process's one
+# MjrContext): three times the shipped set's 80 training objects, in the memory that 80
+# workcells with an MjrContext each took (docs/benchmarks.md, "Peak memory").
 CACHED_WORKCELLS = 256
+WORKCELL_BYTES = 2.6e6  # resident memory of one such workcell, measured (docs/benchmarks.md)
+WORKCELL_MEMORY_SHARE = 0.25  # of the machine's memory, the most all processes' workcells take by default
+
+
+def workcell_bound(objects: int, processes: int) -> int:
+    """Workcells each of ``processes`` keeps by default: one for every one of ``objects`` it may
+    meet, so that none is built twice (an episode draws its object at random, and on a larger
+    set than the bound about one episode in (1 - bound / objects) builds one again), as long as
+    all processes' workcells fit in a quarter of the machine's memory; never fewer than
+    CACHED_WORKCELLS."""
+    try:
+        memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):  # no sysconf here: the fixed bound
+        return CACHED_WORKCELLS
+    fits = int(WORKCELL_MEMORY_SHARE * memory / max(1, processes) / WORKCELL_BYTES)
+    return max(CACHED_WORKCELLS, min(objects, fits))
 
 
 class WorkcellCache:

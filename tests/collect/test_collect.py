@@ -362,3 +362,24 @@ def test_the_fixed_look_comes_back_to_the_bit(box):
     assert not np.array_equal(frames[0], frames[1]) and np.array_equal(frames[0], frames[2])
     with pytest.raises(ValueError, match="--appearance must be one of"):
         CollectConfig(task="grasp", n=1, appearance="sunset")
+
+
+def test_a_worker_keeps_every_workcell_of_a_set_larger_than_the_fixed_bound(tmp_path, monkeypatch):
+    """With no --keep-workcells a worker's bound covers the split's objects (memory allowing), so
+    on a set of more than 256 training objects no workcell is built twice; --keep-workcells wins."""
+    from pushgrasp.assets.index import SHIPPED as source
+    from pushgrasp.collect import cli
+    from pushgrasp.envs.workcell import CACHED_WORKCELLS
+
+    pages = {"SC_PAGE_SIZE": 4096, "SC_PHYS_PAGES": 24 * 2**30 // 4096}  # a 24 GiB machine, whatever runs this
+    monkeypatch.setattr(os, "sysconf", lambda name: pages[name])
+    index = json.loads((source / "objects.json").read_text())
+    train = [o for o in index["objects"] if o["split"] == "train"]
+    n = CACHED_WORKCELLS + 44
+    (tmp_path / "meshes").symlink_to(source / "meshes")
+    index["objects"] = [dict(train[k % len(train)], object_id=f"wide_{k:04d}") for k in range(n)]
+    (tmp_path / "objects.json").write_text(json.dumps(index))
+    cli._init_worker(str(tmp_path), "train", "grasp", processes=2)
+    assert len(cli._WORKER["objects"]) == n and cli._WORKER["cells"].size == n
+    cli._init_worker(str(tmp_path), "train", "grasp", keep_workcells=5, processes=2)
+    assert cli._WORKER["cells"].size == 5

@@ -247,3 +247,24 @@ def test_flat_light_foam_object_is_lifted(tmp_path):
     outcome = grasp(cell, float(x), float(y), np.pi / 2)  # fingers close along y, the 4 cm side
     assert outcome.success, outcome
     assert outcome.opening == pytest.approx(0.04, abs=0.006)  # held by its sides, not crushed
+
+
+def test_the_default_workcell_bound_covers_the_set_within_a_quarter_of_the_memory(monkeypatch):
+    import os
+
+    from pushgrasp.envs import workcell as W
+
+    pages = {"SC_PAGE_SIZE": 4096, "SC_PHYS_PAGES": 24 * 2**30 // 4096}  # a 24 GiB machine
+    monkeypatch.setattr(os, "sysconf", lambda name: pages[name])
+    fits = int(0.25 * 24 * 2**30 / 2 / W.WORKCELL_BYTES)  # two processes' share of a quarter
+    assert W.CACHED_WORKCELLS < 400 < fits
+    assert W.workcell_bound(80, 2) == W.CACHED_WORKCELLS  # a small set: the fixed bound, never reached
+    assert W.workcell_bound(400, 2) == 400  # every object's workcell kept: none built twice
+    assert W.workcell_bound(10_000, 2) == fits < 10_000  # a larger set: as many as the memory share holds
+    assert W.workcell_bound(10_000, 16) == W.CACHED_WORKCELLS  # many processes: never below the fixed bound
+
+    def missing(name):
+        raise ValueError(name)
+
+    monkeypatch.setattr(os, "sysconf", missing)
+    assert W.workcell_bound(400, 2) == W.CACHED_WORKCELLS
