@@ -128,6 +128,11 @@ class GraspSchedule:
     the same speed and acceleration (None: the whole descent as timed)."""
     rush: float = 2.0
     """How many times fewer ticks the descent takes above the handover."""
+    drop: bool = False
+    """End the lift and the hold at the control tick the fingers meet: nothing lies between
+    them then, so the grasp has failed whatever follows (its reason is read then: "dropped"
+    while the object is still up, where the whole lift and hold would read "closed on
+    nothing" once it has fallen back)."""
 
     def descent(self, cell: Workcell, bottom: float) -> tuple[float, float]:
         """(tcp height the descent starts at, its duration s) for a descent to ``bottom``."""
@@ -217,9 +222,10 @@ def grasp(cell: Workcell, x: float, y: float, theta: float,
     if schedule.early and cell.finger_opening() < CLOSED_FULLY:  # nothing between the pads
         outcome = _grasp_outcome(cell, z0)
     else:
+        met = (lambda: cell.finger_opening() < CLOSED_FULLY) if schedule.drop else None
         path = np.array([q, cell.solve_ik([x, y, LIFT_Z], theta, seed=q)])
-        cell.follow(path, schedule.lift)
-        cell.run(schedule.hold)
+        if not cell.follow(path, schedule.lift, on_tick=met):
+            cell.run(schedule.hold, until=met)
         outcome = _grasp_outcome(cell, z0)
     cell.set_arm(HOME_Q, open_gripper=True)
     return outcome

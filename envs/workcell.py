@@ -327,9 +327,21 @@ class Workcell:
         if d.time < t_expected - 0.5 * m.opt.timestep:
             raise PhysicsError(f"simulation was reset at t={d.time:.3f} s (diverged)")
 
-    def run(self, duration: float) -> None:
-        """Hold the current controls for ``duration`` s."""
-        self.step(max(1, int(round(duration / self.model.opt.timestep))))
+    def run(self, duration: float, until: Callable[[], bool] | None = None) -> bool:
+        """Hold the current controls for ``duration`` s. ``until`` runs after every control
+        tick's steps (the last maybe fewer); returning True stops the hold there. Returns
+        whether it was stopped."""
+        n = self.ticks(duration)
+        if until is None:
+            self.step(n)
+            return False
+        while n > 0:
+            k = min(n, self.control_steps)
+            self.step(k)
+            n -= k
+            if until():
+                return True
+        return False
 
     def follow(self, waypoints: np.ndarray, duration: float,
                on_tick: Callable[[], bool | None] | None = None, linear: bool = False,

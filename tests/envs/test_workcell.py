@@ -87,6 +87,36 @@ def test_the_short_schedule_lifts_the_box_and_ends_an_empty_grasp_before_the_lif
     assert steps["short"][1] <= steps["long"][1] - lift_and_hold  # no lift when the fingers met
 
 
+def test_a_drop_ending_stops_the_lift_at_the_tick_the_fingers_meet_and_keeps_a_held_grasp(box):
+    cell = Workcell(box)
+    long, drop = SCHEDULES["long"], dataclasses.replace(SCHEDULES["long"], drop=True)
+    runs = {}
+    for name, schedule in (("long", long), ("drop", drop)):
+        cell.reset(np.random.default_rng(0), pose=(0.05, 0.05, 0.0))
+        n0 = cell.n_steps
+        held = grasp(cell, 0.05, 0.05, 0.0, schedule)
+        cell.reset(np.random.default_rng(0), pose=(0.15, -0.15, 0.0))
+        n1 = cell.n_steps
+        empty = grasp(cell, -0.05, 0.05, 0.3, schedule)  # the long close: the fingers meet before the lift
+        runs[name] = held, empty, n1 - n0, cell.n_steps - n1
+    (held_l, empty_l, n_held_l, n_empty_l), (held_d, empty_d, n_held_d, n_empty_d) = runs["long"], runs["drop"]
+    assert held_l.reason == held_d.reason == "held" and held_d.lift == held_l.lift  # never met: the same grasp
+    assert n_held_d == n_held_l
+    assert empty_l.reason == empty_d.reason == "closed on nothing" and not empty_d.success
+    # the lift's first tick saw the fingers met: the rest of the lift and the whole hold not run
+    assert n_empty_d == n_empty_l - (cell.ticks(long.lift) + cell.ticks(long.hold)) + cell.control_steps
+
+
+def test_a_hold_until_stops_at_the_first_tick_it_holds(empty):
+    calls = []
+    n0 = empty.n_steps
+    assert not empty.run(0.05, until=lambda: calls.append(1) and False)  # never stops: 25 steps in ticks of 10
+    assert empty.n_steps - n0 == 25 and len(calls) == 3
+    n0 = empty.n_steps
+    assert empty.run(0.1, until=lambda: empty.n_steps - n0 >= 2 * empty.control_steps)
+    assert empty.n_steps - n0 == 2 * empty.control_steps
+
+
 def test_a_descent_with_clearance_starts_above_the_object_at_the_same_speed(box):
     """The clearance schedule's descent starts that far above the object's top and is
     shortened in proportion; the grasp still lifts the box, in fewer steps."""
