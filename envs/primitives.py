@@ -179,9 +179,10 @@ SCHEDULES = {
     # every grasp dataset so far: each grasp the whole lift and hold
     "long": GraspSchedule(),
     # the object's settle cut to what it needs, the close ended when the fingers stop, and a
-    # grasp whose fingers met ended before the lift; the descent, lift and hold kept: shorter
-    # ones changed more labels (docs/benchmarks.md, "Grasp schedule"; chosen on seed 100)
-    "short": GraspSchedule(settle=0.06, early=True),
+    # grasp ended at the tick its fingers met, before the lift or during it; the descent, lift
+    # and hold kept: shorter ones changed more labels (docs/benchmarks.md, "Grasp schedule";
+    # chosen on seed 100; the drop ending flipped none on seeds 200 and 300)
+    "short": GraspSchedule(settle=0.06, early=True, drop=True),
 }
 EARLY_CHUNK = 0.01  # s, how often an early-ending phase checks whether it is done
 FINGERS_STILL = 0.01  # m/s, finger speed below which the close is done
