@@ -220,13 +220,17 @@ def grasp(cell: Workcell, x: float, y: float, theta: float,
     q = _descend_to(cell, x, y, bottom, theta, duration=descend, catch_up=schedule.catch_up, top_z=top,
                     profile=schedule.descent_profile(cell, top, bottom, descend))
     _close(cell, schedule)
-    if schedule.early and cell.finger_opening() < CLOSED_FULLY:  # nothing between the pads
+
+    def met() -> bool:  # nothing between the pads
+        return cell.finger_opening() < CLOSED_FULLY
+
+    if schedule.early and met():
         outcome = _grasp_outcome(cell, z0)
     else:
-        met = (lambda: cell.finger_opening() < CLOSED_FULLY) if schedule.drop else None
+        until = met if schedule.drop else None
         path = np.array([q, cell.solve_ik([x, y, LIFT_Z], theta, seed=q)])
-        if not cell.follow(path, schedule.lift, on_tick=met):
-            cell.run(schedule.hold, until=met)
+        if not cell.follow(path, schedule.lift, on_tick=until):
+            cell.run(schedule.hold, until=until)
         outcome = _grasp_outcome(cell, z0)
     cell.set_arm(HOME_Q, open_gripper=True)
     return outcome

@@ -332,14 +332,12 @@ class Workcell:
         tick's steps (the last maybe fewer); returning True stops the hold there. Returns
         whether it was stopped."""
         n = self.ticks(duration)
-        if until is None:
-            self.step(n)
-            return False
+        chunk = n if until is None else self.control_steps
         while n > 0:
-            k = min(n, self.control_steps)
+            k = min(n, chunk)
             self.step(k)
             n -= k
-            if until():
+            if until is not None and until():
                 return True
         return False
 
