@@ -8,12 +8,17 @@ index), stopped after the first 10% of an ``--iters`` schedule: warm-up and lear
 steps count iterations, so these are exactly the first 10% of the longer run. At that point
 it reports the grasp AUC on the validation objects (training-split objects held out) and on
 the test split (left the plateau: AUC >= 0.65), and, to see why a run stays, the
-share of the grasp head's hidden ReLUs that never fire on 512 test patches.
+share of the grasp head's hidden ReLUs that never fire on 512 test patches. ``--csv FILE``
+also writes one row per run (size, seed, each AUC, dead share), so two recipes run on the same
+seeds can be compared seed by seed: ``--against FILE`` (another run's ``--csv``) prints, per
+size, the mean paired difference this run minus that one over the seeds both ran, with its 95%
+t-interval.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import tempfile
 from pathlib import Path
 
@@ -42,6 +47,24 @@ def dead_share(run_dir: Path, patches: np.ndarray) -> float:
     return float(1 - alive.float().mean())
 
 
+def print_paired(rows: list[dict], against: Path, size: int, names: list[str]) -> None:
+    """The mean difference this run minus ``against``'s over the seeds both ran at ``size``."""
+    from pushgrasp.learn.reproduce import interval
+
+    with open(against, newline="") as f:
+        theirs = {int(r["seed"]): r for r in csv.DictReader(f) if int(r["grasps"]) == size}
+    ours = {r["seed"]: r for r in rows if r["grasps"] == size}
+    seeds = sorted(set(ours) & set(theirs))
+    if not seeds:
+        print(f"  {size}: no seed in {against} to pair with")
+        return
+    for n in names:
+        d = interval([ours[s][n] - float(theirs[s][n]) for s in seeds])
+        lo, hi = d["ci95"]
+        span = f"[{lo:+.3f}, {hi:+.3f}]" if lo is not None else "(one seed: no interval)"
+        print(f"  {size} grasps, {n} this minus {against.name}: {d['mean']:+.3f} {span} over {len(seeds)} seeds")
+
+
 def main() -> None:
     from pushgrasp.dataset.reader import cached, load_task
     from pushgrasp.learn.train import TrainConfig, run
@@ -62,6 +85,9 @@ def main() -> None:
     p.add_argument("--val-share", type=float, default=0.1,
                    help="training objects held out; their AUC is the one reported (0: the test split's)")
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--csv", type=Path, default=None, help="also write one row per run here")
+    p.add_argument("--against", type=Path, default=None,
+                   help="another run's --csv: print the paired difference, this minus that, per size")
     a = p.parse_args()
     patches = load_task(a.data, "grasp", "test", ["patch"])["patch"][:512]
     first = max(1, a.iters // 10)
@@ -76,6 +102,7 @@ def main() -> None:
     print("| grasps | runs | " + " | ".join(f"{n} >= 0.65 | {n} min / median / max" for n in names)
           + " | dead head units, median |")
     print("| --- | --- | " + " | ".join("--- | ---" for _ in names) + " | --- |")
+    rows = []
     with cached():  # every run draws from the same arrays: read each shard folder once
         for size in a.sizes:
             aucs, dead = {n: [] for n in names}, []
@@ -87,11 +114,19 @@ def main() -> None:
                     for n in names:
                         aucs[n].append(m[n])
                     dead.append(dead_share(Path(out), patches))
+                    rows.append({"grasps": size, "seed": seed, **{n: m[n] for n in names}, "dead": dead[-1]})
             cells = []
             for n in names:
                 v = np.array(aucs[n])
                 cells.append(f"{(v >= LEFT).sum()} | {v.min():.3f} / {np.median(v):.3f} / {v.max():.3f}")
             print(f"| {size} | {len(dead)} | " + " | ".join(cells) + f" | {np.median(dead):.2f} |", flush=True)
+            if a.against:
+                print_paired(rows, a.against, size, names)
+            if a.csv:
+                with open(a.csv, "w", newline="") as f:
+                    w = csv.DictWriter(f, fieldnames=list(rows[0]))
+                    w.writeheader()
+                    w.writerows(rows)
 
 
 if __name__ == "__main__":
