@@ -105,21 +105,20 @@ def main() -> None:
     rows = []
     with cached():  # every run draws from the same arrays: read each shard folder once
         for size in a.sizes:
-            aucs, dead = {n: [] for n in names}, []
             for seed in range(a.seeds):
                 with tempfile.TemporaryDirectory() as out:
                     m = run(TrainConfig(data=tuple(a.data), out=out, n_grasp=size, arch=a.arch, iters=first,
                                         eval_every=first, seed=seed, fold=seed, threads=a.threads,
                                         val_share=a.val_share, **extra))
-                    for n in names:
-                        aucs[n].append(m[n])
-                    dead.append(dead_share(Path(out), patches))
-                    rows.append({"grasps": size, "seed": seed, **{n: m[n] for n in names}, "dead": dead[-1]})
+                    rows.append({"grasps": size, "seed": seed, **{n: m[n] for n in names},
+                                 "dead": dead_share(Path(out), patches)})
+            these = [r for r in rows if r["grasps"] == size]
             cells = []
             for n in names:
-                v = np.array(aucs[n])
+                v = np.array([r[n] for r in these])
                 cells.append(f"{(v >= LEFT).sum()} | {v.min():.3f} / {np.median(v):.3f} / {v.max():.3f}")
-            print(f"| {size} | {len(dead)} | " + " | ".join(cells) + f" | {np.median(dead):.2f} |", flush=True)
+            dead = np.median([r["dead"] for r in these])
+            print(f"| {size} | {len(these)} | " + " | ".join(cells) + f" | {dead:.2f} |", flush=True)
             if a.against:
                 print_paired(rows, a.against, size, names)
             if a.csv:
