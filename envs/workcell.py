@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import math
 import os
 import time
 from collections.abc import Callable
@@ -42,6 +43,8 @@ TCP_TO_TIP = 0.018  # m, from the tcp site down to the lowest point of the finge
 # A posture with the hand above the table centre pointing down; IK starts here and its
 # null space is pulled towards it, so solutions stay on one elbow-up branch.
 NOMINAL_Q = np.array([0.397, -1.117, -0.538, 1.805, 0.278, 0.958, 1.313])
+_DAMPING = 1e-4 * np.eye(6)  # IK's damped least squares
+_EYE7 = np.eye(7)
 # The arm folded back over its pedestal, outside the camera's view of the table.
 HOME_Q = np.array([-1.5, -0.8, 0.0, 1.8, 0.0, 0.6, 0.0])
 OBJECT_REGION = 0.15  # m: objects are dropped with their centre in [-0.15, 0.15]^2
@@ -313,18 +316,23 @@ class Workcell:
     def step(self, n: int) -> None:
         """Advance ``n`` physics steps; raise PhysicsError if MuJoCo warned (e.g. diverged)."""
         m, d = self.model, self.data
-        before = d.warning.number.copy()  # one array read; iterating d.warning costs ~90 us
-        t_expected = d.time + n * m.opt.timestep
+        # The warning counters as bytes: one array read (iterating d.warning costs ~90 us), and
+        # comparing bytes is a few times cheaper than comparing arrays, on every control tick.
+        before = d.warning.number.tobytes()
+        dt = m.opt.timestep
+        t_expected = d.time + n * dt
         t0 = time.perf_counter()
         mujoco.mj_step(m, d, n)
         self.step_seconds += time.perf_counter() - t0
         self.n_steps += n
         # MuJoCo resets a diverged state itself (so NaNs never show); a warning counter
         # that grew, or a clock that went back, is how the divergence is seen.
-        grew = np.flatnonzero(d.warning.number > before)
-        if len(grew):
-            raise PhysicsError(f"MuJoCo warning {mujoco.mjtWarning(int(grew[0])).name} at t={d.time:.3f} s")
-        if d.time < t_expected - 0.5 * m.opt.timestep:
+        after = d.warning.number
+        if after.tobytes() != before:
+            grew = np.flatnonzero(after > np.frombuffer(before, after.dtype))
+            if len(grew):
+                raise PhysicsError(f"MuJoCo warning {mujoco.mjtWarning(int(grew[0])).name} at t={d.time:.3f} s")
+        if d.time < t_expected - 0.5 * dt:
             raise PhysicsError(f"simulation was reset at t={d.time:.3f} s (diverged)")
 
     def run(self, duration: float, until: Callable[[], bool] | None = None) -> bool:
@@ -415,35 +423,40 @@ class Workcell:
         return d.site_xmat[m.site(site).id].reshape(3, 3)[:2, 1]  # top_down_rotation's 2nd column
 
     def _dls(self, pos, rot, seed, site, tol, max_iters) -> tuple[np.ndarray, float]:
+        # Each iteration is a few dozen small numpy operations around three MuJoCo calls, so
+        # their count is the cost: buffers are made once, and no operation changes a result
+        # (the same products, sums and solve as a plainer loop would do, bit for bit).
         m, d = self.model, self._ik
         sid = m.site(site).id
         q = (NOMINAL_Q if seed is None else np.asarray(seed)).copy()
         d.qpos[self.finger_qpos] = self.data.qpos[self.finger_qpos]  # sites on the fingers move with them
         lo, hi = self.arm_range[:, 0], self.arm_range[:, 1]
-        jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-        damping = 1e-4 * np.eye(6)
-        eye7 = np.eye(7)
+        jac = np.zeros((6, m.nv))
+        jacp, jacr = jac[:3], jac[3:]  # row blocks: contiguous, as mj_jacSite wants them
+        rhs = np.empty((6, 8))  # the residual, then J: one solve gives both
+        site_pos, site_mat = d.site_xpos[sid], d.site_xmat[sid].reshape(3, 3)  # views, updated in place
+        rot_a, rot_b = rot[[2, 0, 1]], rot[[1, 2, 0]]
         err = np.inf
         for _ in range(max_iters):
             d.qpos[self.arm_qpos] = q
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
-            e_pos = pos - d.site_xpos[sid]
-            cur = d.site_xmat[sid].reshape(3, 3)
+            e_pos = pos - site_pos
             # Orientation error: half the sum of the columns' cross products (cur_i x rot_i).
-            e_rot = 0.5 * (cur[[1, 2, 0]] * rot[[2, 0, 1]] - cur[[2, 0, 1]] * rot[[1, 2, 0]]).sum(axis=1)
+            e_rot = 0.5 * (site_mat[[1, 2, 0]] * rot_a - site_mat[[2, 0, 1]] * rot_b).sum(axis=1)
             # The angle between the orientations (the cross products vanish at a half turn too).
-            angle = np.arccos(np.clip((float((cur * rot).sum()) - 1) / 2, -1.0, 1.0))
-            err = max(float(np.sqrt(e_pos @ e_pos)), 0.05 * angle)
+            angle = np.arccos(min(max((float((site_mat * rot).sum()) - 1) / 2, -1.0), 1.0))
+            err = max(math.sqrt(e_pos @ e_pos), 0.05 * angle)
             if err < tol * 0.5:
                 break
             mujoco.mj_jacSite(m, d, jacp, jacr, sid)
-            J = np.vstack([jacp[:, self.arm_dof], jacr[:, self.arm_dof]])
-            # One solve gives both the damped pseudo-inverse step and the null-space projector.
-            sol = np.linalg.solve(J @ J.T + damping, np.column_stack([np.concatenate([e_pos, e_rot]), J]))
-            dq = J.T @ sol[:, 0] + (eye7 - J.T @ sol[:, 1:]) @ (0.1 * (NOMINAL_Q - q))
-            q = np.clip(q + np.clip(dq, -0.3, 0.3), lo, hi)
-        return q, err
+            J = jac[:, self.arm_dof]  # column-major (6, 7), the layout the products below have always had
+            rhs[:3, 0], rhs[3:, 0], rhs[:, 1:] = e_pos, e_rot, J
+            # The damped pseudo-inverse step, and the null-space projector pulling towards NOMINAL_Q.
+            sol = np.linalg.solve(J @ J.T + _DAMPING, rhs)
+            dq = J.T @ sol[:, 0] + (_EYE7 - J.T @ sol[:, 1:]) @ (0.1 * (NOMINAL_Q - q))
+            q = np.minimum(np.maximum(q + np.minimum(np.maximum(dq, -0.3), 0.3), lo), hi)
+        return q, float(err)
 
     def line_waypoints(self, start: np.ndarray, end: np.ndarray, yaw: float, seed: np.ndarray,
                        spacing: float = 0.02, site: str = "tcp", flip: bool = True) -> np.ndarray:

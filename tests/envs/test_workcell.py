@@ -259,9 +259,8 @@ def test_divergence_is_reported(box):
     cell = Workcell(box)
     cell.reset(np.random.default_rng(0))
     cell.data.qvel[-6:] = 1e30  # the object flung at a speed MuJoCo cannot integrate
-    with pytest.raises(PhysicsError):
+    with pytest.raises(PhysicsError, match="mjWARN_BADQVEL"):  # the counter that grew, named by MuJoCo's enum
         cell.run(0.1)
-    assert mujoco.mjtWarning  # names come from MuJoCo's enum
 
 
 def test_flat_light_foam_object_is_lifted(tmp_path):
