@@ -442,7 +442,7 @@ class Workcell:
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             e_pos = pos - site_pos
-            # Orientation error: half the sum of the columns' cross products (cur_i x rot_i).
+            # Orientation error: half the sum of the columns' cross products (site_mat_i x rot_i).
             e_rot = 0.5 * (site_mat[[1, 2, 0]] * rot_a - site_mat[[2, 0, 1]] * rot_b).sum(axis=1)
             # The angle between the orientations (the cross products vanish at a half turn too).
             angle = np.arccos(min(max((float((site_mat * rot).sum()) - 1) / 2, -1.0), 1.0))
