@@ -14,7 +14,6 @@ when the episodes of one object are not independent.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
 
@@ -24,14 +23,15 @@ def outcomes(spec: str) -> tuple[str, dict[int, tuple[int, str]]]:
     folder, _, policy = spec.rpartition(":")
     if not folder:
         sys.exit(f"{spec}: expected RUN_FOLDER:POLICY, e.g. eval:model")
+    from pushgrasp.evaluate.cli import grasp_outcomes
+
     path = Path(folder) / "episodes.csv"
     if not path.is_file():
         sys.exit(f"{path}: no such file (is {folder} an evaluate-in-sim output folder?)")
-    with open(path, newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r.get("task", "grasp") == "grasp" and r["policy"] == policy]
-    if not rows:
+    episodes = grasp_outcomes(folder, policy)
+    if not episodes:
         sys.exit(f"{path}: no grasp episodes of policy {policy!r}")
-    return spec, {int(r["episode"]): (int(r["success"]), r["object_id"]) for r in rows}
+    return spec, episodes
 
 
 def main() -> None:

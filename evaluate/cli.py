@@ -207,6 +207,14 @@ def _write(out: Path, results: dict, rows: list[dict]) -> None:
         p.unlink()
 
 
+def grasp_outcomes(out: Path | str, policy: str) -> dict[int, tuple[int, str]]:
+    """Episode -> (success, object id) of ``policy``'s grasp episodes in the ``episodes.csv`` an
+    evaluation wrote to ``out`` (empty when it holds none of them)."""
+    with open(Path(out) / "episodes.csv", newline="") as f:
+        return {int(r["episode"]): (int(r["success"]), r["object_id"]) for r in csv.DictReader(f)
+                if r["task"] == "grasp" and r["policy"] == policy}
+
+
 def run(cfg: EvalConfig) -> dict:
     """Evaluate ``cfg.checkpoint`` on every task asked; writes the outputs, returns the results."""
     from tqdm import tqdm

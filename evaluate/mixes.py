@@ -72,7 +72,7 @@ class MixesConfig:
 
 def _outcomes(cfg: MixesConfig, found: dict) -> dict[str, dict[int, list]]:
     """condition -> fold -> [(success, object id)] per episode, in episode order."""
-    from pushgrasp.evaluate.cli import EvalConfig
+    from pushgrasp.evaluate.cli import EvalConfig, grasp_outcomes
     from pushgrasp.evaluate.cli import run as evaluate
 
     name = Path(cfg.objects).name if cfg.objects else "shipped"
@@ -83,9 +83,8 @@ def _outcomes(cfg: MixesConfig, found: dict) -> dict[str, dict[int, list]]:
                               split=cfg.split, seed=cfg.seed, baselines=(), rollout_images=0,
                               out=str(ckpt.parent / f"eval-{name}-{cfg.split}"))
             evaluate(ecfg)
-            with open(Path(ecfg.out) / "episodes.csv") as f:
-                rows = sorted((r for r in csv.DictReader(f) if r["policy"] == "model"), key=lambda r: int(r["episode"]))
-            outcomes.setdefault(condition, {})[fold] = [(int(r["success"]), r["object_id"]) for r in rows]
+            episodes = grasp_outcomes(ecfg.out, "model")
+            outcomes.setdefault(condition, {})[fold] = [episodes[i] for i in sorted(episodes)]
     return outcomes
 
 
