@@ -248,24 +248,21 @@ def _run_shard(args: tuple[CollectConfig, int, str, dict]) -> dict:
     from pushgrasp.episodes.tasks import Discard
 
     first = index * cfg.shard_size
-    outcomes, step_s, steps = {}, 0.0, 0
+    outcomes, step_s, steps = [], 0.0, 0
     built = _WORKER["cells"].built
     t0 = time.perf_counter()
-    episodes = [(i, *_draw_episode(cfg, i)) for i in range(first, first + _expected_episodes(cfg, index))]
-    # The shard's episodes of one object run one after another, each decided by its own seed
-    # (a reset clears what the last left), so the order changes no row; the object's workcell
-    # is looked up and its meshes reach the render context once per object, not per episode.
-    for i, seed, rng, k in sorted(episodes, key=lambda e: e[3]):
+    for i in range(first, first + _expected_episodes(cfg, index)):
+        seed, rng, k = _draw_episode(cfg, i)
         cell = _cell(_WORKER["objects"][k])
         s0, n0 = cell.step_seconds, cell.n_steps
         try:
-            outcomes[i] = _episode(cfg, i, seed, rng, cell)
+            outcomes.append(_episode(cfg, i, seed, rng, cell))
         except Discard as err:
-            outcomes[i] = err
+            outcomes.append(err)
         finally:
             step_s += cell.step_seconds - s0
             steps += cell.n_steps - n0
-    return _write_shard(cfg, index, out, fields, [outcomes[i] for i, *_ in episodes],
+    return _write_shard(cfg, index, out, fields, outcomes,
                         {"seconds": time.perf_counter() - t0, "step_seconds": step_s, "physics_steps": steps,
                          "workcells_built": _WORKER["cells"].built - built})
 
