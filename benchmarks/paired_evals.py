@@ -40,8 +40,8 @@ def outcomes(spec: str) -> tuple[str, dict[int, tuple[int, str]]]:
 
 
 def paired(first: str, second: str) -> tuple[list[int], list[int], list[str]]:
-    """The two runs' successes on their common episodes, and each episode's object; exits if
-    they are not the same seeded episodes."""
+    """The two runs' successes episode by episode, and each episode's object; exits unless
+    both hold the same seeded episodes."""
     (_, ea), (_, eb) = outcomes(first), outcomes(second)
     if set(ea) != set(eb):
         sys.exit(f"{first} and {second} hold other episodes: {len(ea)} and {len(eb)}, "
