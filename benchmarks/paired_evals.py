@@ -23,8 +23,8 @@ import sys
 from pathlib import Path
 
 
-def outcomes(spec: str) -> tuple[str, dict[int, tuple[int, str]]]:
-    """RUN:POLICY -> (label, episode -> (success, object id)) of its grasp episodes."""
+def outcomes(spec: str) -> dict[int, tuple[int, str]]:
+    """RUN:POLICY -> episode -> (success, object id) of its grasp episodes."""
     folder, _, policy = spec.rpartition(":")
     if not folder:
         sys.exit(f"{spec}: expected RUN_FOLDER:POLICY, e.g. eval:model")
@@ -36,13 +36,13 @@ def outcomes(spec: str) -> tuple[str, dict[int, tuple[int, str]]]:
     episodes = grasp_outcomes(folder, policy)
     if not episodes:
         sys.exit(f"{path}: no grasp episodes of policy {policy!r}")
-    return spec, episodes
+    return episodes
 
 
 def paired(first: str, second: str) -> tuple[list[int], list[int], list[str]]:
     """The two runs' successes episode by episode, and each episode's object; exits unless
     both hold the same seeded episodes."""
-    (_, ea), (_, eb) = outcomes(first), outcomes(second)
+    ea, eb = outcomes(first), outcomes(second)
     if set(ea) != set(eb):
         sys.exit(f"{first} and {second} hold other episodes: {len(ea)} and {len(eb)}, "
                  f"{len(set(ea) & set(eb))} in common")
