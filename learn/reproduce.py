@@ -60,6 +60,9 @@ class Preset:
     val_max: int = 1000
     left_out: str = ""
     """What the preset leaves out of the paper's grids, and why."""
+    fig5_optional: tuple[int, ...] = ()
+    fig6_optional: tuple[int, ...] = ()
+    """Totals of the paper's grids the preset leaves out unless ``--total`` names them."""
 
     def iterations(self, total: int) -> int:
         table = dict(self.iters)
@@ -73,9 +76,11 @@ PRESETS = {
                     iters=((16, 3), (32, 3)), eval_every=1, batch=8, val_share=0.2, val_max=16,
                     left_out="two tiny points per figure, one fold: checks the machinery, measures nothing"),
     "quick": Preset(arch="small", folds=3, fig5_totals=(1000, 2500, 5000, 10000), fig6_totals=(5000,),
-                    fig7_total=4000, iters=((1000, 600), (2500, 800), (4000, 700), (5000, 1000), (10000, 1200)),
-                    eval_every=100,
-                    left_out="Fig. 5's 20K point and Fig. 6's 20K total (over 2 hours per figure on 2 CPU cores)"),
+                    fig7_total=4000, iters=((1000, 600), (2500, 800), (4000, 700), (5000, 1000), (10000, 1200),
+                                            (20000, 1400)),
+                    eval_every=100, fig5_optional=(20000,), fig6_optional=(20000,),
+                    left_out="Fig. 5's 20K point and Fig. 6's 20K total unless --total 20000 names them "
+                             "(over 2 hours per figure on 2 CPU cores)"),
     "paper": Preset(arch="paper", folds=5, fig5_totals=(1000, 2500, 5000, 10000, 20000), fig6_totals=(5000, 20000),
                     fig7_total=4000, iters=((1000, 10000), (2500, 10000), (4000, 10000), (5000, 10000),
                                             (10000, 15000), (20000, 20000)),
@@ -117,18 +122,21 @@ FIG7_MIXES = ((1.0, 0.0, 0.0), (0.5, 0.5, 0.0), (0.5, 0.0, 0.5), (0.625, 0.25, 0
               (0.5, 0.25, 0.25))  # (evaluated task, the other of grasp/push, poke), as in the paper's Fig. 7
 
 
-def points(figure: str, preset: Preset, tasks: tuple[str, ...] = EVALUATED) -> list[Point]:
-    """The paper's grid of ``figure`` at ``preset``'s sizes, for the evaluated ``tasks``."""
+def points(figure: str, preset: Preset, tasks: tuple[str, ...] = EVALUATED, optional: bool = False) -> list[Point]:
+    """The paper's grid of ``figure`` at ``preset``'s sizes, for the evaluated ``tasks``; with
+    ``optional``, also at the totals the preset runs only when asked for."""
+    fig5_totals = sorted(set(preset.fig5_totals) | set(preset.fig5_optional if optional else ()))
+    fig6_totals = sorted(set(preset.fig6_totals) | set(preset.fig6_optional if optional else ()))
     out = []
     for task in tasks:
         other = _other(task)
         if figure == "fig5":
-            for total in preset.fig5_totals:
+            for total in fig5_totals:
                 out.append(Point(figure, task, total, "task-specific", _mix(total, {task: 1.0}), None, 1.0))
                 out.append(Point(figure, task, total, "50% grasp + 50% push", _mix(total, {task: 0.5, other: 0.5}),
                                  "task-specific", 0.5))
         elif figure == "fig6":
-            for total in preset.fig6_totals:
+            for total in fig6_totals:
                 for r in (0.25, 0.5, 0.75, 1.0):
                     out.append(Point(figure, task, total, f"r = {r:g}", _mix(total, {task: r, other: 1 - r}),
                                      None if r == 1.0 else "r = 1", r))
@@ -201,7 +209,8 @@ class Sweep:
     """Only these conditions, by the labels --plan prints (quoted, e.g. '50% push + 50% grasp');
     each brings the baseline it is paired with. None given: every condition."""
     total: tuple[int, ...] = ()
-    """Only the points at these total sizes. None given: every total of the preset."""
+    """Only the points at these total sizes, among them the totals a preset leaves out unless
+    named (quick: 20000). None given: every total of the preset's grid."""
 
     def __post_init__(self):
         if "all" in self.figures:
@@ -220,7 +229,8 @@ class Sweep:
         if not self.task or any(t not in EVALUATED for t in self.task):
             raise ValueError(f"--task must be among {', '.join(EVALUATED)}, got {' '.join(self.task) or 'none'}")
         object.__setattr__(self, "task", tuple(t for t in EVALUATED if t in self.task))  # one order, no repeats
-        totals = sorted({p.total for f in self.figures for p in points(f, PRESETS[self.preset], self.task)})
+        totals = sorted({p.total for f in self.figures
+                         for p in points(f, PRESETS[self.preset], self.task, optional=True)})
         if any(t not in totals for t in self.total):
             raise ValueError(f"--total {' '.join(map(str, self.total))}: {' '.join(self.figures)} at the "
                              f"{self.preset} preset has the totals {' '.join(map(str, totals))}")
@@ -264,8 +274,9 @@ def run_key(cfg, fingerprint: list) -> str:
 
 
 def grid(sweep: Sweep) -> list[Point]:
-    """The points of the sweep's figures and evaluated tasks at its totals (every condition)."""
-    return [p for f in sweep.figures for p in points(f, PRESETS[sweep.preset], sweep.task)
+    """The points of the sweep's figures and evaluated tasks at its totals (every condition): the
+    preset's grid, or the totals ``--total`` names, the preset's optional ones among them."""
+    return [p for f in sweep.figures for p in points(f, PRESETS[sweep.preset], sweep.task, optional=bool(sweep.total))
             if not sweep.total or p.total in sweep.total]
 
 

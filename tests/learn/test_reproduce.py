@@ -51,7 +51,7 @@ def test_every_condition_at_a_total_has_one_iteration_budget():
     for preset in R.PRESETS.values():
         for figure in R.FIGURES:
             by_total = {}
-            for p in R.points(figure, preset):
+            for p in R.points(figure, preset, optional=True):
                 by_total.setdefault(p.total, set()).add(preset.iterations(p.total))
             assert all(len(v) == 1 for v in by_total.values())
 
@@ -89,8 +89,16 @@ def test_a_sweep_narrowed_to_a_task_and_conditions_keeps_their_baselines(data, t
                  total=(5000,))
     assert [(p.total, p.condition) for p in R.selected_points(at)] == [(5000, "task-specific"),
                                                                         (5000, "50% grasp + 50% push")]
-    with pytest.raises(ValueError, match="has the totals 1000 2500 5000 10000"):
-        R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path), total=(20000,))
+    # quick leaves the 20K points out of its grid, and runs them when --total names them
+    assert 20000 not in {p.total for p in R.selected_points(both)}
+    big = R.Sweep(figures=("fig5", "fig6"), data=(str(data),), out=str(tmp_path), preset="quick", task=("grasp",),
+                  total=(20000,))
+    assert [(p.figure, p.condition, p.count["grasp"]) for p in R.selected_points(big)] == [
+        ("fig5", "task-specific", 20000), ("fig5", "50% grasp + 50% push", 10000),
+        ("fig6", "r = 0.25", 5000), ("fig6", "r = 0.5", 10000), ("fig6", "r = 0.75", 15000), ("fig6", "r = 1", 20000)]
+    assert {cfg.iters for *_, cfg in R.plan(big)} == {1400}
+    with pytest.raises(ValueError, match="has the totals 1000 2500 5000 10000 20000"):
+        R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path), total=(30000,))
     whole = R.Sweep(figures=("fig6",), data=(str(data),), out=str(tmp_path), preset="quick", task=("push", "grasp"))
     assert R.selected_points(whole) == R.points("fig6", R.PRESETS["quick"])  # the default: everything
     with pytest.raises(ValueError, match="unknown condition.*choose from"):
