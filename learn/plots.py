@@ -57,6 +57,7 @@ def fig5(summary: dict, path: Path) -> None:
         _push_references(ax, pts, lambda p: p["total"])
         totals = sorted({p["total"] for p in pts})
         ax.set_xscale("log")
+        ax.set_xlim(totals[0] / 1.4, totals[-1] * 1.4)  # a margin around the shifted markers, one total or many
         ax.set_xticks(totals, [f"{t / 1000:g}K" if t >= 1000 else str(t) for t in totals])
         ax.minorticks_off()
         ax.set_xlabel("total training examples")
