@@ -43,7 +43,7 @@ def main() -> None:
     from pushgrasp.envs.workcell import WorkcellCache
     from pushgrasp.episodes.policies import make
     from pushgrasp.episodes.scene import Discard, observe
-    from pushgrasp.episodes.tasks import episode_seed, execute_grasp
+    from pushgrasp.episodes.tasks import draw_episode, execute_grasp
     from pushgrasp.evaluate.stats import wilson
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -78,8 +78,8 @@ def main() -> None:
         outcomes = {}
         action = None
         for name, schedule in (("long", long), ("second", other)):
-            rng = np.random.default_rng(episode_seed(a.seed, "grasp", i))
-            cell = cells[name].get(objects[int(rng.integers(len(objects)))])
+            _, rng, k = draw_episode(a.seed, "grasp", i, len(objects))
+            cell = cells[name].get(objects[k])
             if name == "second" and a.timestep:
                 cell.model.opt.timestep = a.timestep  # the servo targets still change every 20 ms
             n0, t0 = cell.n_steps, time.perf_counter()

@@ -33,7 +33,7 @@ def main() -> None:
     from pushgrasp.envs.workcell import WorkcellCache
     from pushgrasp.episodes.policies import make
     from pushgrasp.episodes.scene import Discard, check_on_table, observe
-    from pushgrasp.episodes.tasks import episode_seed, execute_push
+    from pushgrasp.episodes.tasks import draw_episode, execute_push
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--episodes", type=int, default=500)
@@ -47,8 +47,8 @@ def main() -> None:
     for i in tqdm(range(a.episodes), mininterval=10, file=sys.stderr):
         outcomes, action = [], None
         for _ in range(2):
-            rng = np.random.default_rng(episode_seed(a.seed, "push", i))
-            cell = cells.get(objects[int(rng.integers(len(objects)))])
+            _, rng, k = draw_episode(a.seed, "push", i, len(objects))
+            cell = cells.get(objects[k])
             try:
                 obs = observe(cell, rng)
                 before = cell.object_pose()

@@ -31,7 +31,7 @@ def main() -> None:
     from pushgrasp.envs.workcell import Workcell, WorkcellCache
     from pushgrasp.episodes.policies import make
     from pushgrasp.episodes.scene import Discard, observe
-    from pushgrasp.episodes.tasks import episode_seed, execute_grasp
+    from pushgrasp.episodes.tasks import draw_episode, execute_grasp
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--episodes", type=int, default=60)
@@ -55,8 +55,8 @@ def main() -> None:
         cells, policy, schedule = WorkcellCache(), make("grasp", "random"), SCHEDULES[a.schedule]
         stages: collections.Counter = collections.Counter()
         for i in range(a.episodes):
-            rng = np.random.default_rng(episode_seed(a.seed, "grasp", i))
-            cell = cells.get(objects[int(rng.integers(len(objects)))])
+            _, rng, k = draw_episode(a.seed, "grasp", i, len(objects))
+            cell = cells.get(objects[k])
             for t in range(mujoco.mjtTimer.mjNTIMER.value):
                 cell.data.timer[t].duration = 0.0
             try:

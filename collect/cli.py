@@ -199,12 +199,9 @@ def _cell(obj):
 
 def _draw_episode(cfg: CollectConfig, i: int):
     """Episode ``i``'s seed, generator and object: what decides it before any workcell exists."""
-    from pushgrasp.episodes.tasks import episode_seed
+    from pushgrasp.episodes.tasks import draw_episode
 
-    seed = episode_seed(cfg.seed, cfg.task, i)
-    rng = np.random.default_rng(seed)
-    objects = _WORKER["objects"]
-    return seed, rng, int(rng.integers(len(objects)))
+    return draw_episode(cfg.seed, cfg.task, i, len(_WORKER["objects"]))
 
 
 def _episode(cfg: CollectConfig, i: int, seed: int, rng: np.random.Generator, cell) -> dict:

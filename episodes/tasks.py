@@ -155,5 +155,13 @@ def episode_seed(base_seed: int, task: str, index: int) -> int:
     return int((int(state[0]) << 31) ^ int(state[1])) & ((1 << 63) - 1)
 
 
-__all__ = ["EPISODES", "Discard", "Observation", "episode_seed", "execute_grasp", "execute_push",
+def draw_episode(base_seed: int, task: str, index: int, n_objects: int) -> tuple[int, np.random.Generator, int]:
+    """Episode ``index``'s seed, its generator, and which of ``n_objects`` it runs on (drawn
+    first from that generator): what decides a collected episode before any workcell exists."""
+    seed = episode_seed(base_seed, task, index)
+    rng = np.random.default_rng(seed)
+    return seed, rng, int(rng.integers(n_objects))
+
+
+__all__ = ["EPISODES", "Discard", "Observation", "draw_episode", "episode_seed", "execute_grasp", "execute_push",
            "grasp_episode", "poke_episode", "push_episode"]

@@ -108,12 +108,11 @@ def test_each_world_follows_its_own_object():
 def _grasp_jobs(objects, seed, n):
     """The first ``n`` grasp episodes as collect draws them: (object index, episode on a cell)."""
     from pushgrasp.episodes.policies import make
-    from pushgrasp.episodes.tasks import episode_seed, grasp_episode
+    from pushgrasp.episodes.tasks import draw_episode, grasp_episode
 
     policy = make("grasp", "random")
     for i in range(n):
-        rng = np.random.default_rng(episode_seed(seed, "grasp", i))
-        k = int(rng.integers(len(objects)))
+        _, rng, k = draw_episode(seed, "grasp", i, len(objects))
         yield k, lambda cell, rng=rng: grasp_episode(cell, rng, policy)
 
 
