@@ -428,8 +428,10 @@ def _prepare_out(cfg: CollectConfig, fields: dict):
 
 def _summary(cfg: CollectConfig, fields: dict, results: list[dict], done: list[dict], wall: float,
              workers: int) -> dict:
-    """The run's summary over every shard, resumed ones included; speed over the shards run now."""
+    """The run's summary over every shard, resumed ones included (its physics steps too: a count,
+    kept in each shard's stats); speed over the shards run now."""
     ran = [r for r in results if r["shard"] not in {d["shard"] for d in done}]
+    counted = [r for r in results if "physics_steps" in r]  # shards of older versions may lack it
     discarded: collections.Counter = collections.Counter()
     for r in results:
         discarded.update(r["discarded"])
@@ -443,7 +445,8 @@ def _summary(cfg: CollectConfig, fields: dict, results: list[dict], done: list[d
         "discarded": dict(discarded), "shards": len(results), "shards_resumed": len(done),
         "wall_seconds": wall, "episodes_per_second": ran_episodes / wall if wall > 0 and ran_episodes else None,
         "physics_seconds": sum(r["step_seconds"] for r in ran),
-        "physics_steps_per_episode": sum(r["physics_steps"] for r in ran) / ran_episodes if ran_episodes else None,
+        "physics_steps_per_episode": (sum(r["physics_steps"] for r in counted) / sum(r["episodes"] for r in counted)
+                                      if counted else None),
         "worker_seconds": sum(r["seconds"] for r in ran), "workers": workers, "backend": cfg.backend,
         # workcells the workers built (once per object met, and again per object met after its was closed)
         "workcells_built": sum(r.get("workcells_built", 0) for r in ran),

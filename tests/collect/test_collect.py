@@ -105,10 +105,14 @@ def test_a_second_writer_is_refused_while_the_first_holds_the_folder(tmp_path, c
 
 
 def test_the_same_folder_spelled_otherwise_resumes(tmp_path, monkeypatch):
-    _collect(tmp_path / "k", "grasp", n=4)
+    first = _collect(tmp_path / "k", "grasp", n=4)
     monkeypatch.chdir(tmp_path)
     summary = run(CollectConfig(task="grasp", n=4, out="k/", workers=1, shard_size=2))
     assert summary["shards_resumed"] == 2
+    # the data's figures survive a run that had nothing left to do; its speed is of nothing run
+    for key in ("written", "success_rate", "physics_steps_per_episode"):
+        assert summary[key] == first[key], key
+    assert summary["episodes_per_second"] is None and summary["physics_seconds"] == 0
 
 
 def test_a_larger_n_extends_to_the_same_data_as_asking_for_it_at_once(tmp_path):
