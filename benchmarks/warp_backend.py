@@ -3,7 +3,7 @@ its labels compare with C MuJoCo's on the same seeded episodes.
 
     $ .venv/bin/python benchmarks/warp_backend.py --worlds 1 8 64 512 4096 8192 --episodes 8192 --device cuda:0
     $ .venv/bin/python benchmarks/warp_backend.py --worlds 4 16 --episodes 64 --device cpu
-    $ .venv/bin/python benchmarks/warp_backend.py --compare --episodes 300 --worlds 32 --device cpu
+    $ .venv/bin/python benchmarks/warp_backend.py --compare --episodes 300 --worlds 32 --device cpu [--task push]
 
 Throughput: for each N, ``--episodes`` grasp episodes collected with ``--backend warp --worlds
 N`` into a fresh folder (after one untimed warm-up run that compiles Warp's kernels), and the
@@ -11,9 +11,11 @@ wall time split into physics (the worlds stepping, synchronised), rendering (the
 frames, on the CPU), writing (shards) and control (everything else: the episodes' own code,
 IK, state copies between the device and the workcells). Medians over ``--repeats``.
 
-``--compare`` collects the same episodes with the local backend (C MuJoCo) and with warp and
-prints per-episode label agreement, both success rates with Wilson intervals, and how the
-other fields differ. Warp's CPU device runs the same kernels as a GPU, slowly: its figures
+``--compare`` collects the same episodes of ``--task`` with the local backend (C MuJoCo) and
+with warp and compares every label: the yes/no ones (grasp success, push and poke contact)
+episode by episode and as rates with Wilson intervals; the numeric ones (grasp point, push
+action and the object's motion, poke response, surface and point) as means with intervals,
+their paired difference, and a two-sample Kolmogorov-Smirnov test. Warp's CPU device runs the same kernels as a GPU, slowly: its figures
 are for correctness, not speed.
 """
 
@@ -28,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 
-def _collect(out: Path, episodes: int, **kw) -> tuple[dict, dict]:
+def _collect(out: Path, episodes: int, task: str = "grasp", **kw) -> tuple[dict, dict]:
     """One collection; (its summary, seconds spent rendering and writing)."""
     from pushgrasp.collect import cli
     from pushgrasp.dataset.writer import ShardWriter
@@ -48,7 +50,7 @@ def _collect(out: Path, episodes: int, **kw) -> tuple[dict, dict]:
 
     Workcell.render_rgb_height, ShardWriter.finalize = timed(render, "render"), timed(finalize, "write")
     try:
-        summary = cli.run(cli.CollectConfig(task="grasp", n=episodes, out=str(out), **kw))
+        summary = cli.run(cli.CollectConfig(task=task, n=episodes, out=str(out), **kw))
     finally:
         Workcell.render_rgb_height, ShardWriter.finalize = render, finalize
     return summary, spent
@@ -74,35 +76,81 @@ def throughput(a: argparse.Namespace) -> None:
             print(f"| {n} | {med[0]:.1f} | {med[1]:.0%} | {med[2]:.0%} | {med[3]:.0%} | {med[4]:.0%} |")
 
 
+def _rotation_deg(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Angle of the rotation from each pose's quaternion (w, x, y, z) to the other's, degrees."""
+    dot = np.clip(np.abs((q0 * q1).sum(axis=1)), 0.0, 1.0)
+    return np.degrees(2 * np.arccos(dot))
+
+
+def _labels(task: str, d: dict) -> tuple[dict, dict]:
+    """A task's labels as (yes/no labels, numeric labels), each a name -> per-episode array."""
+    from pushgrasp.dataset import schema as S
+
+    if task == "grasp":
+        return {"success": d[S.SUCCESS]}, {"grasp x (m)": d[S.GRASP_XY][:, 0], "grasp y (m)": d[S.GRASP_XY][:, 1]}
+    if task == "push":
+        a, before, after = d[S.ACTION], d[S.OBJECT_POSE], d[S.POSE_AFTER]
+        move = after[:, :2] - before[:, :2]
+        numeric = {f"action {k} (m)": a[:, i] for i, k in enumerate(("x start", "y start", "x final", "y final", "z"))}
+        numeric |= {"object moved x (m)": move[:, 0], "object moved y (m)": move[:, 1],
+                    "object moved, length (m)": np.linalg.norm(move, axis=1),
+                    "object turned (deg)": _rotation_deg(before[:, 3:], after[:, 3:])}
+        return {"contact": d[S.CONTACT]}, numeric
+    r = d[S.RESPONSE]
+    return {"contact": d[S.CONTACT]}, {"slope (N/mm)": r[:, 0], "intercept (N)": r[:, 1],
+                                       "surface z (m)": d[S.SURFACE_Z], "poke x (m)": d[S.POKE_XY][:, 0],
+                                       "poke y (m)": d[S.POKE_XY][:, 1]}
+
+
 def compare(a: argparse.Namespace) -> None:
+    """Every label of ``a.task`` on the same seeded episodes, C MuJoCo against MuJoCo Warp: yes/no
+    labels episode by episode and as rates; numeric labels as means with their intervals, the
+    paired difference, and a two-sample Kolmogorov-Smirnov test of the two distributions."""
+    from scipy.stats import ks_2samp
+
     from pushgrasp.dataset import schema as S
     from pushgrasp.dataset.reader import load_task
-    from pushgrasp.evaluate.stats import wilson
+    from pushgrasp.evaluate.stats import mean_ci, wilson
 
     with tempfile.TemporaryDirectory() as tmp:
-        c, _ = _collect(Path(tmp) / "c", a.episodes, workers=1)
-        w, _ = _collect(Path(tmp) / "w", a.episodes, backend="warp", worlds=a.worlds[0], device=a.device)
-        x, y = (load_task([Path(tmp) / d], "grasp", "train") for d in ("c", "w"))
+        root = Path(a.keep or tmp)
+        c, _ = _collect(root / f"{a.task}-c", a.episodes, a.task, workers=1)
+        w, _ = _collect(root / f"{a.task}-w", a.episodes, a.task, backend="warp", worlds=a.worlds[0], device=a.device)
+        x, y = (load_task([root / f"{a.task}-{b}"], a.task, "train") for b in "cw")
     common = np.intersect1d(x[S.EPISODE_INDEX], y[S.EPISODE_INDEX])
     x, y = ({k: v[np.isin(d[S.EPISODE_INDEX], common)] for k, v in d.items()} for d in (x, y))
     n = len(common)
-    agree = int((x[S.SUCCESS] == y[S.SUCCESS]).sum())
-    lo, hi = wilson(agree, n)
-    print(f"{a.episodes} grasp episodes, {n} written by both (C MuJoCo: {c['written']}, warp: {w['written']})")
-    print(f"labels agree on {agree} of {n}: {agree / n:.1%} [{lo:.1%}, {hi:.1%}]")
-    for name, d in (("C MuJoCo", x), ("warp", y)):
-        k = int(d[S.SUCCESS].sum())
-        lo, hi = wilson(k, n)
-        print(f"  success {name}: {k / n:.1%} [{lo:.1%}, {hi:.1%}]")
-    same_grasp = int((np.abs(x[S.GRASP_XY] - y[S.GRASP_XY]).max(axis=1) == 0).sum())
-    print(f"  the same grasp point in {same_grasp} of {n}; physics steps per episode: C {c['physics_steps_per_episode']:.0f}, "
-          f"warp {w['physics_steps_per_episode']:.0f}")
-    flips = {}
-    for i in np.flatnonzero(x[S.SUCCESS] != y[S.SUCCESS]):
-        pair = (S.GRASP_REASONS[x[S.GRASP_REASON][i]], S.GRASP_REASONS[y[S.GRASP_REASON][i]])
-        flips[pair] = flips.get(pair, 0) + 1
-    for (p, q), k in sorted(flips.items(), key=lambda kv: -kv[1]):
-        print(f"    C {p:18s} warp {q:18s} {k}")
+    print(f"{a.episodes} {a.task} episodes, {n} written by both (C MuJoCo: {c['written']}, warp: {w['written']}); "
+          f"physics steps per episode: C {c['physics_steps_per_episode']:.0f}, warp {w['physics_steps_per_episode']:.0f}")
+    (flags_c, num_c), (flags_w, num_w) = _labels(a.task, x), _labels(a.task, y)
+    for name in flags_c:
+        p, q = flags_c[name].astype(bool), flags_w[name].astype(bool)
+        agree = int((p == q).sum())
+        lo, hi = wilson(agree, n)
+        print(f"{name}: agrees on {agree} of {n}: {agree / n:.1%} [{lo:.1%}, {hi:.1%}]")
+        for backend, v in (("C MuJoCo", p), ("warp", q)):
+            k = int(v.sum())
+            lo, hi = wilson(k, n)
+            print(f"  {backend}: {k / n:.1%} [{lo:.1%}, {hi:.1%}]")
+    if a.task == "grasp":
+        flips = {}
+        for i in np.flatnonzero(x[S.SUCCESS] != y[S.SUCCESS]):
+            pair = (S.GRASP_REASONS[x[S.GRASP_REASON][i]], S.GRASP_REASONS[y[S.GRASP_REASON][i]])
+            flips[pair] = flips.get(pair, 0) + 1
+        for (p, q), k in sorted(flips.items(), key=lambda kv: -kv[1]):
+            print(f"    C {p:18s} warp {q:18s} {k}")
+    flag = next(iter(flags_c))
+    both = flags_c[flag].astype(bool) & flags_w[flag].astype(bool)
+    print(f"numeric labels, on the {int(both.sum())} episodes where both say {flag} "
+          "(means with 95% intervals; the paired difference warp - C; median |difference|; KS p):")
+    print("| label | C MuJoCo | warp | paired difference | median abs. difference | KS p |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for name in num_c:
+        p, q = num_c[name][both].astype(float), num_w[name][both].astype(float)
+        mc, mw, md = mean_ci(p), mean_ci(q), mean_ci(q - p)
+        cell = lambda m: f"{m['mean']:.4g} [{m['ci95'][0]:.4g}, {m['ci95'][1]:.4g}]"  # noqa: E731
+        print(f"| {name} | {cell(mc)} | {cell(mw)} | {cell(md)} | {np.median(np.abs(q - p)):.3g} | "
+              f"{ks_2samp(p, q, method='asymp').pvalue:.2f} |")
 
 
 def main() -> None:
@@ -115,6 +163,10 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--device", default=None, help="Warp device: cpu, cuda:0 (default: Warp's)")
     p.add_argument("--compare", action="store_true", help="labels against C MuJoCo on the same episodes")
+    p.add_argument("--task", choices=("grasp", "push", "poke"), default="grasp", help="with --compare")
+    p.add_argument("--keep", default=None,
+                   help="with --compare: collect into TASK-c and TASK-w under this folder and keep them "
+                        "(a second run resumes them) rather than into a temporary folder")
     a = p.parse_args()
     compare(a) if a.compare else throughput(a)
 

@@ -167,3 +167,27 @@ def test_collect_with_the_warp_backend_writes_the_same_shards_and_resumes(tmp_pa
     for bad, message in (({"worlds": 0}, "--worlds must be at least 1"), ({"workers": 2}, "--workers sets processes")):
         with pytest.raises(ValueError, match=message):
             CollectConfig(task="grasp", n=1, backend="warp", **bad)
+
+
+@pytest.mark.parametrize("task", ["push", "poke"])
+def test_pushes_and_pokes_run_on_the_warp_backend_as_on_c_mujoco(tmp_path, task):
+    """The same seeded pushes and pokes on both backends: the same episodes and fields, the
+    policy's choice (drawn from the settled scene's image) within a patch pixel, and the
+    outcome's yes/no label (contact) agreeing on most of them."""
+    from pushgrasp.collect.cli import CollectConfig, run
+    from pushgrasp.dataset import schema as S
+    from pushgrasp.dataset.reader import load_task
+
+    common = dict(task=task, n=4)
+    run(CollectConfig(out=str(tmp_path / "local"), workers=1, **common))
+    run(CollectConfig(out=str(tmp_path / "warp"), backend="warp", worlds=4, device="cpu", **common))
+    a, b = (load_task([tmp_path / d], task, "train") for d in ("local", "warp"))
+    assert set(a) == set(b)
+    both = np.intersect1d(a[S.EPISODE_INDEX], b[S.EPISODE_INDEX])
+    assert len(both) >= 3
+    a, b = ({k: v[np.isin(d[S.EPISODE_INDEX], both)] for k, v in d.items()} for d in (a, b))
+    for key in (S.OBJECT_ID, S.EPISODE_SEED):
+        assert np.array_equal(a[key], b[key]), key
+    chosen = (lambda d: d[S.ACTION][:, :2]) if task == "push" else (lambda d: d[S.POKE_XY])
+    assert np.abs(chosen(a) - chosen(b)).max() < 0.003
+    assert (a[S.CONTACT] == b[S.CONTACT]).sum() >= len(both) - 1
