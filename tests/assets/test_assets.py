@@ -184,6 +184,8 @@ def test_out_of_family_members_are_read_from_their_wheels_and_scaled(tmp_path, m
     from pushgrasp.assets import third_party as T
 
     assert len({m[2] for m in T.MEMBERS}) == len(T.MEMBERS)  # one file per object
+    assert len({m[2] for m in T.VALIDATION}) == len(T.VALIDATION) == 80
+    assert not {m[1] for m in T.VALIDATION} & {m[1] for m in T.MEMBERS}  # no confirmation mesh validates
     wheels = tmp_path / "wheels"
     wheels.mkdir()
     box = trimesh.creation.box(extents=(2.0, 4.0, 6.0))
