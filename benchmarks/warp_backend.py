@@ -15,8 +15,8 @@ IK, state copies between the device and the workcells). Medians over ``--repeats
 with warp and compares every label: the yes/no ones (grasp success, push and poke contact)
 episode by episode and as rates with Wilson intervals; the numeric ones (grasp point, push
 action and the object's motion, poke response, surface and point) as means with intervals,
-their paired difference, and a two-sample Kolmogorov-Smirnov test. Warp's CPU device runs the same kernels as a GPU, slowly: its figures
-are for correctness, not speed.
+their paired difference, how many are equal, and a two-sample Kolmogorov-Smirnov test. Warp's
+CPU device runs the same kernels as a GPU, slowly: its figures are for correctness, not speed.
 """
 
 from __future__ import annotations
@@ -139,18 +139,24 @@ def compare(a: argparse.Namespace) -> None:
             flips[pair] = flips.get(pair, 0) + 1
         for (p, q), k in sorted(flips.items(), key=lambda kv: -kv[1]):
             print(f"    C {p:18s} warp {q:18s} {k}")
-    flag = next(iter(flags_c))
-    both = flags_c[flag].astype(bool) & flags_w[flag].astype(bool)
-    print(f"numeric labels, on the {int(both.sum())} episodes where both say {flag} "
-          "(means with 95% intervals; the paired difference warp - C; median |difference|; KS p):")
-    print("| label | C MuJoCo | warp | paired difference | median abs. difference | KS p |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    if a.task == "grasp":  # the grasp point is chosen before the grasp: every episode
+        rows, which = np.ones(n, dtype=bool), "every episode"
+    else:  # a push or poke that missed has no motion or response to compare
+        flag = next(iter(flags_c))
+        rows = flags_c[flag].astype(bool) & flags_w[flag].astype(bool)
+        which = f"the {int(rows.sum())} episodes where both say {flag}"
+
+    def cell(m: dict) -> str:
+        return f"{m['mean']:.4g} [{m['ci95'][0]:.4g}, {m['ci95'][1]:.4g}]"
+
+    print(f"numeric labels, on {which} (means with 95% intervals; the paired difference warp - C; "
+          "episodes with equal values; median |difference|; KS p):")
+    print("| label | C MuJoCo | warp | paired difference | equal | median abs. difference | KS p |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     for name in num_c:
-        p, q = num_c[name][both].astype(float), num_w[name][both].astype(float)
-        mc, mw, md = mean_ci(p), mean_ci(q), mean_ci(q - p)
-        cell = lambda m: f"{m['mean']:.4g} [{m['ci95'][0]:.4g}, {m['ci95'][1]:.4g}]"  # noqa: E731
-        print(f"| {name} | {cell(mc)} | {cell(mw)} | {cell(md)} | {np.median(np.abs(q - p)):.3g} | "
-              f"{ks_2samp(p, q, method='asymp').pvalue:.2f} |")
+        p, q = num_c[name][rows].astype(float), num_w[name][rows].astype(float)
+        print(f"| {name} | {cell(mean_ci(p))} | {cell(mean_ci(q))} | {cell(mean_ci(q - p))} | {int((p == q).sum())} | "
+              f"{np.median(np.abs(q - p)):.3g} | {ks_2samp(p, q, method='asymp').pvalue:.2f} |")
 
 
 def main() -> None:
