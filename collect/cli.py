@@ -56,6 +56,11 @@ class CollectConfig:
     """With --backend warp: how many worlds step together (each holds one episode)."""
     device: str | None = None
     """With --backend warp: the Warp device (cpu, cuda:0); default Warp's own (a GPU if any)."""
+    render: str = "cpu"
+    """With --backend warp: who draws the overhead frames: cpu (the renderer of every other
+    backend) or warp (MuJoCo Warp's batched renderer, all worlds in one draw, the scene's fixed
+    look only; its frames differ from the CPU renderer's by a few grey levels, so it is
+    recorded with the data)."""
     address: str | None = None
     """With --backend ray: the cluster to join (auto, HOST:6379 or ray://HOST:10001); every node
     must see --out and --objects at the same path."""
@@ -118,7 +123,7 @@ class CollectConfig:
         if self.model is not None and self.task != "grasp":
             raise ValueError(f"--model chooses grasps; it does not apply to --task {self.task}")
         if self.backend == "warp":
-            from pushgrasp.envs.batched import check_warp
+            from pushgrasp.envs.batched import RENDERERS, check_warp
 
             check_warp()
             if self.worlds < 1:
@@ -130,7 +135,13 @@ class CollectConfig:
             if self.keep_workcells is not None:
                 raise ValueError("--keep-workcells bounds each worker's workcells; --backend warp keeps every "
                                  "object's, which its worlds share")
+            if self.render not in RENDERERS:
+                raise ValueError(f"--render must be one of {', '.join(RENDERERS)}, got {self.render!r}")
+            if self.render == "warp" and self.appearance != "fixed":
+                raise ValueError("--render warp draws the scene's fixed look; --appearance random needs --render cpu")
             return
+        if self.render != "cpu":
+            raise ValueError("--render chooses the renderer of --backend warp; the other backends draw on the CPU")
         from pushgrasp.backends import check
 
         check(self.backend, self.address)
@@ -150,7 +161,8 @@ class CollectConfig:
         from pushgrasp.dataset.schema import FORMAT_VERSION
 
         d["format_version"] = FORMAT_VERSION  # shards of another version are never resumed into
-        for key, first in (("schedule", "long"), ("modality", "rgb"), ("appearance", "fixed")):  # recorded only when not what every
+        for key, first in (("schedule", "long"), ("modality", "rgb"), ("appearance", "fixed"),
+                           ("render", "cpu")):  # recorded only when not what every
             if d[key] == first:  # earlier dataset was made with, so that their folders still resume
                 d.pop(key)
         if self.model is not None:  # the weights decide the data, wherever the file lies
@@ -273,7 +285,7 @@ def _run_shards_in_worlds(cfg: CollectConfig, todo: list[int], out: str, fields:
     from pushgrasp.episodes.tasks import Discard
 
     _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality)
-    worlds = BatchedWorkcells(_WORKER["objects"], cfg.worlds, cfg.device)
+    worlds = BatchedWorkcells(_WORKER["objects"], cfg.worlds, cfg.device, render=cfg.render)
     cells = WorkcellCache(len(_WORKER["objects"]))  # every object's workcell kept: worlds' views share them
     episodes = [i for index in todo for i in range(index * cfg.shard_size,
                                                      index * cfg.shard_size + _expected_episodes(cfg, index))]

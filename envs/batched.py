@@ -21,6 +21,11 @@ mesh, and MuJoCo Warp's mesh contacts need one.
 runs on a workcell of its own state, and its ``step`` calls are served by the batch. Warp
 runs in float32 where C MuJoCo runs in float64, so a world follows its object's own workcell
 closely, not to the bit (tests/envs/test_batched.py measures how closely).
+
+Its overhead frames are drawn by the CPU renderer from each world's workcell (``render="cpu"``,
+the default) or by MuJoCo Warp's batched renderer, every world that asks for one in one draw
+(``render="warp"``): for that the object body also carries a visual slot, each world pointing
+it at its own object's visual mesh and colour, as the workcell draws it.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ import mujoco
 import numpy as np
 
 from pushgrasp.assets.index import ObjectEntry
+from pushgrasp.envs.appearance import FIXED
 from pushgrasp.envs.workcell import ASSETS, PhysicsError, Workcell, WorkcellCache, build_model
 
 # The fields an object decides, per part slot, per body or dof (the whole array), per probe pair.
@@ -42,7 +48,10 @@ PART_FIELDS = ("geom_pos", "geom_quat", "geom_size", "geom_aabb", "geom_rbound",
 BODY_FIELDS = ("body_mass", "body_ipos", "body_iquat", "body_inertia", "body_invweight0", "body_subtreemass",
                "dof_invweight0")
 PAIR_FIELDS = ("pair_solref", "pair_solimp", "pair_friction")
+VISUAL_FIELDS = ("geom_pos", "geom_quat", "geom_size", "geom_aabb", "geom_rbound", "geom_rgba")  # the visual slot's
 HOLDER_Z = -5.0  # m: where the mesh-holding geoms of the world body sit, far below the table
+RENDERERS = ("cpu", "warp")
+DEPTH_RANGE = 4.0  # m: MuJoCo Warp's depth image is clamped to [0, 1] of its scale; the camera sees ~1 m
 
 
 def check_warp() -> None:
@@ -74,11 +83,15 @@ def union_model(objects: list[ObjectEntry]) -> tuple[mujoco.MjModel, int]:
             spec.add_mesh(name=f"o{k}_p{i}", file=str(part))
             spec.worldbody.add_geom(name=f"hold_o{k}_p{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"o{k}_p{i}",
                                     contype=1, conaffinity=0, group=5, pos=[0, 0, HOLDER_Z])
+        spec.add_mesh(name=f"o{k}_visual", file=str(obj.visual))
     body = spec.worldbody.add_body(name="object", pos=[0, 0, 0])
     body.add_freejoint(name="object")
     first = objects[0]
     body.mass, body.ipos, body.fullinertia = first.mass, list(first.com), list(first.fullinertia)
     body.explicitinertial = True
+    # drawn, never colliding, as build_model's: what the batched renderer shows of each world's object
+    body.add_geom(name="object_visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="o0_visual",
+                  contype=0, conaffinity=0, group=2, rgba=first.material["rgba"], density=0)
     for i in range(slots):
         k = next(k for k, obj in enumerate(objects) if len(obj.parts) > i)  # any mesh compiles the slot
         body.add_geom(name=f"object_part{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"o{k}_p{i}",
@@ -102,6 +115,10 @@ def object_rows(model: mujoco.MjModel, slots: int, k: int, obj: ObjectEntry) -> 
     for f in PART_FIELDS:
         rows[f] = getattr(model, f).copy()
         rows[f][first_slot:first_slot + parts] = getattr(own, f)[own_first:own_first + parts]
+    visual, own_visual = model.geom("object_visual").id, own.geom("object_visual").id
+    rows["geom_dataid"][visual] = model.mesh(f"o{k}_visual").id
+    for f in VISUAL_FIELDS:
+        rows.setdefault(f, getattr(model, f).copy())[visual] = getattr(own, f)[own_visual]
     for f in BODY_FIELDS:
         rows[f] = getattr(own, f).copy()
     for f in PAIR_FIELDS:
@@ -119,10 +136,15 @@ class BatchedWorkcells:
         device: a Warp device ("cpu", "cuda:0"; None: Warp's default).
         nconmax, njmax: contacts and constraint rows each world may hold; a world that needs
             more is reported by ``overflowed`` (and ``run`` fails its step).
+        render: who draws the overhead frames in ``run``: "cpu" (each world's workcell) or
+            "warp" (MuJoCo Warp's batched renderer, ``frames``).
+        image_size: side of the frames ``frames`` draws, px (the workcell's).
     """
 
     def __init__(self, objects: list[ObjectEntry], nworld: int, device: str | None = None,
-                 nconmax: int = 128, njmax: int = 1024):
+                 nconmax: int = 128, njmax: int = 1024, render: str = "cpu", image_size: int | None = None):
+        if render not in RENDERERS:
+            raise ValueError(f"render must be one of {', '.join(RENDERERS)}, got {render!r}")
         wp, mjw = _import_warp()
         self._wp, self._mjw = wp, mjw
         self.objects, self.nworld = list(objects), nworld
@@ -136,6 +158,18 @@ class BatchedWorkcells:
             self._m.opt.warn_overflow = 0  # reported per world by overflowed(), not printed
             self._d = mjw.put_data(self.model, mujoco.MjData(self.model), nworld=nworld,
                                    nconmax=nconmax * nworld, njmax=njmax)
+        self.render = render
+        self._rc = None
+        if render == "warp":
+            from pushgrasp.envs.workcell import IMAGE_SIZE
+
+            size = image_size or IMAGE_SIZE
+            with wp.ScopedDevice(self.device):  # the scene.xml look: no shadows, no textures, as drawn on the CPU
+                self._rc = mjw.create_render_context(self.model, nworld=nworld, cam_res=(size, size),
+                                                     render_rgb=True, render_depth=True, cam_active=["overhead"],
+                                                     use_textures=False, use_shadows=False)
+                self._rgb = wp.zeros((nworld, size, size), dtype=wp.vec3)
+                self._depth = wp.zeros((nworld, size, size), dtype=float)
         self.place(np.zeros(nworld, dtype=int))
 
     def place(self, held: np.ndarray) -> None:
@@ -200,6 +234,22 @@ class BatchedWorkcells:
     def warmstart(self) -> np.ndarray:
         return self._host("qacc_warmstart")
 
+    def frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every world's overhead frame of the state it holds, drawn at once by MuJoCo Warp's
+        renderer (``render="warp"``): RGB (N, H, W, 3) uint8 and the depth along the camera's
+        axis (N, H, W) float32 m, row 0 at the top, as the workcell's renderer gives them."""
+        if self._rc is None:
+            raise ValueError('frames needs BatchedWorkcells(..., render="warp")')
+        wp, mjw = self._wp, self._mjw
+        with wp.ScopedDevice(self.device):
+            mjw.kinematics(self._m, self._d)  # the geoms where each world's state puts them
+            mjw.refit_bvh(self._m, self._d, self._rc)  # else the rays look for them where they were
+            mjw.render(self._m, self._d, self._rc)
+            mjw.get_rgb(self._rc, 0, self._rgb)
+            mjw.get_depth(self._rc, 0, DEPTH_RANGE, self._depth)
+        rgb = np.clip(np.rint(self._rgb.numpy() * 255.0), 0, 255).astype(np.uint8)
+        return rgb, (self._depth.numpy() * DEPTH_RANGE).astype(np.float32)
+
     def run(self, jobs: Iterable[tuple[int, Callable[[Workcell], object]]],
             cells: WorkcellCache) -> Iterator[tuple[int, object, int]]:
         """Run each job ``(k, fn)``, ``fn(cell)`` on a workcell of ``objects[k]``, in the worlds:
@@ -223,20 +273,30 @@ class BatchedWorkcells:
         queue = iter(enumerate(jobs))
         active: dict[int, list] = {}  # world -> [greenlet, cell, job number, steps asked, steps left]
         fresh: set[int] = set()
+        framing: set[int] = set()  # worlds waiting for their frame (render="warp")
         done: list[tuple[int, object, int]] = []
 
-        def resume(w: int, error: Exception | None = None) -> None:
+        def resume(w: int, error: Exception | None = None, value=None) -> None:
             job = active[w]
             try:
-                asked = job[0].throw(error) if error is not None else job[0].switch()
+                if error is not None:
+                    asked = job[0].throw(error)
+                else:  # a frame goes back as what the job's ask returns; a job starts with no value
+                    asked = job[0].switch() if value is None else job[0].switch(value)
             except Exception as err:  # the job raised: that is its outcome
                 done.append((active.pop(w)[2], err, job[1].n_steps))
                 return
             if job[0].dead:
                 done.append((active.pop(w)[2], asked, job[1].n_steps))
                 return
-            job[3] = job[4] = asked
+            if asked is _FRAME:
+                framing.add(w)
+            else:
+                job[3] = job[4] = asked
             fresh.add(w)
+
+        def ask_frame():
+            return driver.switch(_FRAME)
 
         def start(w: int) -> None:
             while w not in active:
@@ -245,7 +305,7 @@ class BatchedWorkcells:
                     return
                 i, (k, fn) = nxt
                 self.place_one(w, k)
-                cell = world_cell(cells.get(self.objects[k]))
+                cell = world_cell(cells.get(self.objects[k]), ask_frame if self.render == "warp" else None)
                 cell.step = driver.switch  # cell.step(n) hands n to this loop and waits
                 active[w] = [greenlet.greenlet(functools.partial(fn, cell)), cell, i, 0, 0]
                 resume(w)
@@ -255,13 +315,29 @@ class BatchedWorkcells:
         for w in range(self.nworld):
             start(w)
         dt = self.model.opt.timestep
-        while active:
-            if fresh:
-                for w in fresh:
+
+        def upload() -> None:
+            for w in fresh:
+                if w in active:
                     d = active[w][1].data
                     qpos[w], qvel[w], ctrl[w], warm[w] = d.qpos, d.qvel, d.ctrl, d.qacc_warmstart
-                self.set_state(qpos, qvel, ctrl, warm)
-                fresh.clear()
+            self.set_state(qpos, qvel, ctrl, warm)
+            fresh.clear()
+
+        while active:
+            while framing:  # drawn together, each from the state its workcell holds now
+                upload()
+                rgb, depth = self.frames()
+                waiting = sorted(framing)
+                framing.clear()
+                for w in waiting:
+                    camera = active[w][1].camera
+                    resume(w, value=(rgb[w], (camera.t[2] - depth[w]).astype(np.float32)))
+                    start(w)
+            if not active:
+                break
+            if fresh:
+                upload()
             n = min(job[4] for job in active.values())
             self.step(n)
             qpos, qvel, warm = self.qpos, self.qvel, self.warmstart
@@ -288,12 +364,17 @@ class BatchedWorkcells:
         yield from done
 
 
-def world_cell(cell: Workcell) -> Workcell:
+_FRAME = object()  # what a world's job hands the batch to ask for its frame (render="warp")
+
+
+def world_cell(cell: Workcell, frame: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None) -> Workcell:
     """A workcell of ``cell``'s object with a state of its own; the model, the renderer and the
     IK scratch are shared (a world's job uses them only between its steps). Its look
     (``set_appearance``) is its own too: kept, and put on the shared model just before each
-    of its frames is drawn."""
-    _ = cell.renderer  # made once on the object's workcell, so that every world's view shares it
+    of its frames is drawn. With ``frame``, its frames (RGB, height) come from that instead
+    of the CPU renderer, in the scene's fixed look."""
+    if frame is None:
+        _ = cell.renderer  # made once on the object's workcell, so that every world's view shares it
     view = copy.copy(cell)
     view.data = mujoco.MjData(cell.model)
     mujoco.mj_forward(cell.model, view.data)
@@ -302,10 +383,15 @@ def world_cell(cell: Workcell) -> Workcell:
     look = [None]
 
     def set_appearance(appearance) -> None:
+        if frame is not None and appearance is not FIXED:
+            raise ValueError("the batched renderer draws the scene's fixed look; --appearance random needs "
+                             "the CPU renderer")
         look[0] = appearance
         view._frame = None
 
     def render_rgb_height():
+        if frame is not None:
+            return frame()
         if look[0] is not None:
             Workcell.set_appearance(view, look[0])
         return Workcell.render_rgb_height(view)

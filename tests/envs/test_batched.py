@@ -191,3 +191,36 @@ def test_pushes_and_pokes_run_on_the_warp_backend_as_on_c_mujoco(tmp_path, task)
     chosen = (lambda d: d[S.ACTION][:, :2]) if task == "push" else (lambda d: d[S.POKE_XY])
     assert np.abs(chosen(a) - chosen(b)).max() < 0.003
     assert (a[S.CONTACT] == b[S.CONTACT]).sum() >= len(both) - 1
+
+
+def test_the_batched_renderer_draws_the_frames_the_cpu_renderer_draws(tmp_path):
+    """--render warp: every world's frame from MuJoCo Warp's renderer in one draw. The same
+    episodes give the same labels, grasp points and poses as with the CPU renderer, and patches
+    within a few grey levels of its (the two draw the same scene by other methods)."""
+    from pushgrasp.collect.cli import CollectConfig, run
+    from pushgrasp.dataset import schema as S
+    from pushgrasp.dataset.reader import load_task
+
+    common = dict(task="grasp", n=4, backend="warp", worlds=4, device="cpu")
+    run(CollectConfig(out=str(tmp_path / "cpu"), **common))
+    summary = run(CollectConfig(out=str(tmp_path / "warp"), render="warp", **common))
+    assert summary["config"]["render"] == "warp"
+    a, b = (load_task([tmp_path / d], "grasp", "train") for d in ("cpu", "warp"))
+    for key in (S.OBJECT_ID, S.EPISODE_SEED, S.SUCCESS, S.GRASP_REASON, S.ANGLE_INDEX, S.GRASP_XY, S.OBJECT_POSE):
+        assert np.array_equal(a[key], b[key]), key
+    diff = np.abs(a[S.PATCH].astype(int) - b[S.PATCH].astype(int))
+    assert diff.mean() < 2 and (diff > 8).mean() < 0.01, (diff.mean(), (diff > 8).mean())
+    with pytest.raises(ValueError, match="another config"):  # frames of two renderers are not mixed in a folder
+        run(CollectConfig(out=str(tmp_path / "cpu"), render="warp", **common))
+
+
+def test_render_is_checked_against_the_backend_and_the_look():
+    from pushgrasp.collect.cli import CollectConfig
+
+    with pytest.raises(ValueError, match="fixed look"):
+        CollectConfig(task="grasp", n=1, backend="warp", render="warp", appearance="random")
+    with pytest.raises(ValueError, match="--render must be one of"):
+        CollectConfig(task="grasp", n=1, backend="warp", render="gl")
+    with pytest.raises(ValueError, match="renderer of --backend warp"):
+        CollectConfig(task="grasp", n=1, render="warp")
+    assert "render" not in CollectConfig(task="grasp", n=1, backend="warp").data_fields()
