@@ -243,6 +243,7 @@ class BatchedWorkcells:
         wp, mjw = self._wp, self._mjw
         with wp.ScopedDevice(self.device):
             mjw.kinematics(self._m, self._d)  # the geoms where each world's state puts them
+            mjw.camlight(self._m, self._d)  # and the camera and lights (a frame may come before any step)
             mjw.refit_bvh(self._m, self._d, self._rc)  # else the rays look for them where they were
             mjw.render(self._m, self._d, self._rc)
             mjw.get_rgb(self._rc, 0, self._rgb)
