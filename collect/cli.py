@@ -59,7 +59,7 @@ class CollectConfig:
     render: str = "cpu"
     """With --backend warp: who draws the overhead frames: cpu (the renderer of every other
     backend) or warp (MuJoCo Warp's batched renderer, all worlds in one draw, the scene's fixed
-    look only; its frames differ from the CPU renderer's by a few grey levels, so it is
+    look only; its frames differ from the CPU renderer's by under a grey level on average, so it is
     recorded with the data)."""
     address: str | None = None
     """With --backend ray: the cluster to join (auto, HOST:6379 or ray://HOST:10001); every node
