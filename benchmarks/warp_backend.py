@@ -159,8 +159,7 @@ def compare(a: argparse.Namespace) -> None:
             flips[pair] = flips.get(pair, 0) + 1
         for (p, q), k in sorted(flips.items(), key=lambda kv: -kv[1]):
             print(f"    {cn}: {p:18s} {wn}: {q:18s} {k}")
-    if a.task == "grasp":  # the grasp point is chosen before the grasp: every episode
-        rows, which = np.ones(n, dtype=bool), "every episode"
+        rows, which = np.ones(n, dtype=bool), "every episode"  # the grasp point is chosen before the grasp
     else:  # a push or poke that missed has no motion or response to compare
         flag = next(iter(flags_c))
         rows = flags_c[flag].astype(bool) & flags_w[flag].astype(bool)

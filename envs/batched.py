@@ -319,9 +319,8 @@ class BatchedWorkcells:
 
         def upload() -> None:
             for w in fresh:
-                if w in active:
-                    d = active[w][1].data
-                    qpos[w], qvel[w], ctrl[w], warm[w] = d.qpos, d.qvel, d.ctrl, d.qacc_warmstart
+                d = active[w][1].data
+                qpos[w], qvel[w], ctrl[w], warm[w] = d.qpos, d.qvel, d.ctrl, d.qacc_warmstart
             self.set_state(qpos, qvel, ctrl, warm)
             fresh.clear()
 
