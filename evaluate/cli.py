@@ -61,6 +61,10 @@ class EvalConfig:
     axes: bool = False
     """Also score the silhouette's centroid and points along its two principal axes (13 more
     grasp points, the heuristic's among them)."""
+    ensemble: tuple[str, ...] = dataclasses.field(default=(), metadata={"comma": True})
+    """More grasp models (runs or checkpoint files, comma-separated), e.g. trained on the same
+    grasps from other seeds: each grasp is scored by the mean predicted success of the
+    checkpoint's grasp head and theirs. Grasp episodes only."""
     workers: int = 1
     """Processes the episodes are spread over (one torch thread each when more than 1); with
     --backend ray and no --address, the CPUs of the local Ray instance. Does not change the results."""
@@ -103,10 +107,21 @@ def _policies(cfg: EvalConfig, net, norm: dict, device, task: str) -> dict:
     if task == "grasp":
         chosen = {"candidates": cfg.candidates} if cfg.candidates is not None else {}
         model = make("grasp", "model", net=net, device=device, symmetries=cfg.symmetries, axes=cfg.axes,
-                     **chosen)
+                     ensemble=_ensemble(cfg), **chosen)
         return {"model": model, **{b: make("grasp", b) for b in cfg.baselines}}
     return {"model": make("push", "model", net=net, norm=norm, device=device),
             "no push": make("push", "no push"), "random": make("push", "random")}
+
+
+def _ensemble(cfg: EvalConfig) -> tuple:
+    """The networks of ``--ensemble``, each checked for a grasp head."""
+    from pushgrasp.learn import checkpoint
+
+    nets = tuple(checkpoint.load(path)[0] for path in cfg.ensemble)
+    for path, net in zip(cfg.ensemble, nets, strict=True):
+        if "grasp" not in net.tasks:
+            raise ValueError(f"--ensemble {path} has no grasp head (its heads: {', '.join(net.tasks)})")
+    return nets
 
 
 # ------------------------------------------------------------------ episodes, on whichever worker
@@ -175,9 +190,11 @@ def _key(cfg: EvalConfig) -> str:
     from pushgrasp.learn.checkpoint import checkpoint_path
 
     fields = {k: v for k, v in dataclasses.asdict(cfg).items()
-              if k not in ("out", "episodes", "rollout_images", "workers", "threads", "backend", "address")}
+              if k not in ("out", "episodes", "rollout_images", "workers", "threads", "backend", "address")
+              and not (k == "ensemble" and not v)}  # as before --ensemble existed: unfinished runs resume
     h = hashlib.sha256(json.dumps(fields, sort_keys=True, default=str).encode())
-    h.update(checkpoint_path(cfg.checkpoint).read_bytes())
+    for path in (cfg.checkpoint, *cfg.ensemble):
+        h.update(checkpoint_path(path).read_bytes())
     return h.hexdigest()[:16]
 
 
@@ -226,6 +243,10 @@ def run(cfg: EvalConfig) -> dict:
         raise ValueError(f"the object set has no {cfg.split!r} objects")
     net, norm = checkpoint.load(cfg.checkpoint)
     tasks = _heads(cfg, net)
+    if cfg.ensemble:
+        if "grasp" not in tasks:
+            raise ValueError("--ensemble scores grasps: it needs --task grasp or all, with a grasp head")
+        _ensemble(cfg)  # each one there and with a grasp head, before any episode
     out = Path(cfg.out) if cfg.out else (Path(cfg.checkpoint) if Path(cfg.checkpoint).is_dir()
                                          else Path(cfg.checkpoint).parent) / "eval"
     out.mkdir(parents=True, exist_ok=True)

@@ -11,6 +11,11 @@ scores the points of the silhouette's two principal axes (``axis_points``): its 
 where the heuristic grasps, and points at fixed fractions of the spread along each axis, so
 that the heuristic's grasp is always among the model's choices.
 
+With ``ensemble`` (more networks with grasp heads, e.g. trained on the same grasps from other
+seeds) each (point, angle) is scored by the mean predicted success of all of them, as the
+logit of that mean (``mean_success_logit``); each network reads the patches its own modality
+asks for.
+
 With ``symmetries`` the score of each (patch, angle) is the mean logit over the eight
 quarter turns and mirror images of the patch, each read at the angle that the transform
 maps the grasp to (``learn.augment``). A top-down grasp's outcome does not change when the
@@ -57,6 +62,15 @@ def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False) -> 
     return np.mean([o[:, m] for o, m in zip(out, moved, strict=True)], axis=0)
 
 
+def mean_success_logit(logits: np.ndarray) -> np.ndarray:
+    """(M, ...) logits of M models -> (...) the logit of their mean predicted success, computed
+    in log space (a mean of probabilities near 1 would round to 1 and tie)."""
+    log_p = -np.logaddexp(0.0, -logits)  # log sigmoid(l)
+    log_q = -np.logaddexp(0.0, logits)  # log (1 - sigmoid(l))
+    m = np.log(len(logits))
+    return (np.logaddexp.reduce(log_p, axis=0) - m) - (np.logaddexp.reduce(log_q, axis=0) - m)
+
+
 def network_images(net, camera, rgb: np.ndarray, height: np.ndarray, points: np.ndarray, size: float) -> np.ndarray:
     """(K, 64, 64, C) uint8: the windows of ``size`` m centred on ``points`` (K, 2) of one frame,
     as ``net`` reads them (C = 4 for an rgbd network: the height seen, as collection stores it)."""
@@ -82,27 +96,40 @@ class GraspChooser:
     """Policy (observation, rng) -> the GraspAction with the highest predicted success."""
 
     def __init__(self, net, device="cpu", candidates: int = CANDIDATES, symmetries: bool = False,
-                 axes: bool = False):
-        if "grasp" not in net.tasks:
-            raise ValueError(f"the checkpoint has no grasp head (it has {', '.join(net.tasks)})")
+                 axes: bool = False, ensemble: tuple = ()):
+        for n in (net, *ensemble):
+            if "grasp" not in n.tasks:
+                raise ValueError(f"the checkpoint has no grasp head (it has {', '.join(n.tasks)})")
         self.net, self.device, self.candidates, self.symmetries = net, device, candidates, symmetries
-        self.axes = axes
+        self.axes, self.ensemble = axes, tuple(ensemble)
+
+    def scores(self, obs: Observation, points: np.ndarray) -> np.ndarray:
+        """(K, 18) grasp logits of the K table ``points``: the network's, or with an ensemble
+        the logit of every network's mean predicted success."""
+        logits = []
+        for net in (self.net, *self.ensemble):
+            patches = network_images(net, obs.camera, obs.rgb, obs.height, points, S.PATCH_SIZE)
+            logits.append(grasp_logits(net, patches, self.device, self.symmetries))
+        return logits[0] if len(logits) == 1 else mean_success_logit(np.stack(logits))
 
     def __call__(self, obs: Observation, rng: np.random.Generator) -> GraspAction:
         cands = np.array([xy for xy, _ in samples_on_mask(obs, rng, self.candidates)])
         if self.axes:  # after the draws, so the sampled points are the same with and without
             cands = np.vstack([cands, axis_points(obs)])
-        patches = network_images(self.net, obs.camera, obs.rgb, obs.height, cands, S.PATCH_SIZE)
-        scores = grasp_logits(self.net, patches, self.device, self.symmetries)
+        scores = self.scores(obs, cands)
         k, a = np.unravel_index(int(np.argmax(scores)), scores.shape)
         return GraspAction(cands[k], int(a), float(1 / (1 + np.exp(-scores[k, a]))))
 
 
 def grasp_model(net=None, checkpoint: str | None = None, device="cpu", candidates: int = CANDIDATES,
-                symmetries: bool = False, axes: bool = False, threads: int = 0) -> GraspChooser:
+                symmetries: bool = False, axes: bool = False, threads: int = 0,
+                ensemble: tuple = ()) -> GraspChooser:
     """The registry's grasp "model" policy, from a network or a train-mtl run (or its
-    checkpoint file); ``threads`` > 0 sets torch's CPU threads first. Its ``fingerprint`` is the
-    first 24 hex digits of the checkpoint's SHA-256 (None for a network given directly)."""
+    checkpoint file); ``threads`` > 0 sets torch's CPU threads first. ``ensemble``: more models
+    whose predicted success is averaged with its own, networks beside ``net`` or runs and
+    checkpoint files beside ``checkpoint``. Its ``fingerprint`` is the first 24 hex digits of
+    the SHA-256 of the checkpoint's bytes (of every checkpoint's in turn, with an ensemble;
+    None for networks given directly)."""
     fingerprint = None
     if net is None:
         import hashlib
@@ -113,9 +140,12 @@ def grasp_model(net=None, checkpoint: str | None = None, device="cpu", candidate
 
         if threads:
             torch.set_num_threads(threads)
-        net = load(checkpoint)[0]
-        fingerprint = hashlib.sha256(checkpoint_path(checkpoint).read_bytes()).hexdigest()[:24]
-    chooser = GraspChooser(net, device, candidates, symmetries, axes)
+        h = hashlib.sha256()
+        for path in (checkpoint, *ensemble):
+            h.update(checkpoint_path(path).read_bytes())
+        net, ensemble = load(checkpoint)[0], tuple(load(path)[0] for path in ensemble)
+        fingerprint = h.hexdigest()[:24]
+    chooser = GraspChooser(net, device, candidates, symmetries, axes, ensemble)
     chooser.fingerprint = fingerprint
     return chooser
 

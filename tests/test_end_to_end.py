@@ -81,6 +81,19 @@ def test_evaluation_is_deterministic(run_dir, tmp_path):
     assert a == b
 
 
+def test_an_ensemble_evaluation_names_its_members_and_refuses_one_without_a_grasp_head(run_dir, data, tmp_path,
+                                                                                     capsys):
+    cfg = dict(checkpoint=str(run_dir), task="grasp", episodes=2, baselines=(), rollout_images=0)
+    alone = evaluate_run(EvalConfig(**cfg, out=str(tmp_path / "a")))["grasp"]["model"]
+    both = evaluate_run(EvalConfig(**cfg, ensemble=(str(run_dir),), out=str(tmp_path / "b")))["grasp"]["model"]
+    assert alone["trials"] == both["trials"] == 2
+    assert json.loads((tmp_path / "b" / "config.json").read_text())["ensemble"] == [str(run_dir)]
+    train_run(TrainConfig(data=(str(data),), out=str(tmp_path / "p"), n_push=4, iters=1, batch=4))
+    assert evaluate(["--checkpoint", str(run_dir), "--task", "grasp", "--episodes", "1", "--ensemble",
+                     str(tmp_path / "p"), "--out", str(tmp_path / "c")]) == 2
+    assert "--ensemble" in capsys.readouterr().err and not (tmp_path / "c" / "episodes.csv").exists()
+
+
 def test_missing_head_is_named(data, tmp_path, capsys):
     train_run(TrainConfig(data=(str(data),), out=str(tmp_path / "g"), n_grasp=4, iters=1, batch=4))
     assert evaluate(["--checkpoint", str(tmp_path / "g"), "--task", "push", "--episodes", "1"]) == 2

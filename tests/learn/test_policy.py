@@ -4,7 +4,7 @@ import torch
 
 from pushgrasp.learn import augment, policy
 from pushgrasp.learn.model import MultiTaskNet, to_tensor
-from pushgrasp.learn.policy import AXIS_STEPS, GraspChooser, axis_points, grasp_logits
+from pushgrasp.learn.policy import AXIS_STEPS, GraspChooser, axis_points, grasp_logits, mean_success_logit
 
 
 @pytest.fixture(scope="module")
@@ -72,3 +72,43 @@ def test_axes_add_the_axis_points_and_keep_the_drawn_ones(net, bar, monkeypatch)
     plain = np.random.default_rng(3)
     policy.samples_on_mask(obs, plain, 8)
     assert drawn.random() == plain.random()  # the axis points draw nothing from the episode's stream
+
+
+def test_mean_success_logit_is_the_logit_of_the_mean_probability():
+    logits = np.array([[-2.0, 0.0, 3.0], [1.0, 0.5, -4.0]])
+    p = (1 / (1 + np.exp(-logits))).mean(axis=0)
+    np.testing.assert_allclose(mean_success_logit(logits), np.log(p / (1 - p)), rtol=1e-12)
+    np.testing.assert_allclose(mean_success_logit(logits[:1]), logits[0], rtol=1e-12, atol=1e-12)
+
+
+def test_mean_success_logit_keeps_the_order_where_probabilities_round_to_one():
+    logits = np.array([[40.0, 50.0], [45.0, 45.0]])  # every probability is 1.0 in float64
+    assert (1 / (1 + np.exp(-logits))).mean(axis=0)[0] == (1 / (1 + np.exp(-logits))).mean(axis=0)[1]
+    s = mean_success_logit(logits)
+    assert np.isfinite(s).all() and s[0] < s[1]  # the mean failure of the second is smaller
+
+
+def test_an_ensemble_scores_by_its_members_mean_success(net, bar):
+    torch.manual_seed(1)
+    other = MultiTaskNet("small", ("grasp",)).eval()
+    points = axis_points(bar)
+    alone, second = GraspChooser(net).scores(bar, points), GraspChooser(other).scores(bar, points)
+    assert np.abs(alone - second).max() > 1e-3  # two different models
+    both = GraspChooser(net, ensemble=(other,)).scores(bar, points)
+    np.testing.assert_allclose(both, mean_success_logit(np.stack([alone, second])), rtol=1e-6)
+    twice = GraspChooser(net, ensemble=(net,)).scores(bar, points)
+    np.testing.assert_allclose(twice, alone, rtol=1e-5, atol=1e-6)  # one model's mean with itself is itself
+
+
+def test_each_member_reads_its_own_modality(net, bar):
+    torch.manual_seed(2)
+    rgbd = MultiTaskNet("small", ("grasp",), modality="rgbd").eval()
+    points = axis_points(bar)
+    both = GraspChooser(net, ensemble=(rgbd,)).scores(bar, points)
+    parts = [GraspChooser(n).scores(bar, points) for n in (net, rgbd)]
+    np.testing.assert_allclose(both, mean_success_logit(np.stack(parts)), rtol=1e-6)
+
+
+def test_every_member_needs_a_grasp_head(net):
+    with pytest.raises(ValueError, match="no grasp head"):
+        GraspChooser(net, ensemble=(MultiTaskNet("small", ("push",)),))
