@@ -106,10 +106,11 @@ class GraspChooser:
     def scores(self, obs: Observation, points: np.ndarray) -> np.ndarray:
         """(K, 18) grasp logits of the K table ``points``: the network's, or with an ensemble
         the logit of every network's mean predicted success."""
-        logits = []
+        logits, patches = [], {}  # patches of each modality, cropped once
         for net in (self.net, *self.ensemble):
-            patches = network_images(net, obs.camera, obs.rgb, obs.height, points, S.PATCH_SIZE)
-            logits.append(grasp_logits(net, patches, self.device, self.symmetries))
+            if net.modality not in patches:
+                patches[net.modality] = network_images(net, obs.camera, obs.rgb, obs.height, points, S.PATCH_SIZE)
+            logits.append(grasp_logits(net, patches[net.modality], self.device, self.symmetries))
         return logits[0] if len(logits) == 1 else mean_success_logit(np.stack(logits))
 
     def __call__(self, obs: Observation, rng: np.random.Generator) -> GraspAction:
