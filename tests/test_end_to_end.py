@@ -88,6 +88,9 @@ def test_an_ensemble_evaluation_names_its_members_and_refuses_one_without_a_gras
     both = evaluate_run(EvalConfig(**cfg, ensemble=(str(run_dir),), out=str(tmp_path / "b")))["grasp"]["model"]
     assert alone["trials"] == both["trials"] == 2
     assert json.loads((tmp_path / "b" / "config.json").read_text())["ensemble"] == [str(run_dir)]
+    from pushgrasp.evaluate.cli import _key
+
+    assert _key(EvalConfig(**cfg)) != _key(EvalConfig(**cfg, ensemble=(str(run_dir),)))  # never resumed as the other
     train_run(TrainConfig(data=(str(data),), out=str(tmp_path / "p"), n_push=4, iters=1, batch=4))
     assert evaluate(["--checkpoint", str(run_dir), "--task", "grasp", "--episodes", "1", "--ensemble",
                      str(tmp_path / "p"), "--out", str(tmp_path / "c")]) == 2
