@@ -46,3 +46,25 @@ def test_an_odd_count_or_other_episodes_is_refused(tmp_path):
     assert r.returncode != 0 and "expected pairs" in r.stderr
     r = _run(a, b)
     assert r.returncode != 0 and "not the same seeded episodes" in r.stderr
+
+
+def test_named_groups_are_pooled_apart_and_drawn(tmp_path):
+    objects = ["a", "a", "b", "b"]
+    a1 = _evaluation(tmp_path / "a1", [1, 1, 1, 0], objects)
+    b1 = _evaluation(tmp_path / "b1", [1, 0, 0, 0], objects)
+    a2 = _evaluation(tmp_path / "a2", [1, 1, 0, 0], objects)
+    b2 = _evaluation(tmp_path / "b2", [1, 1, 0, 0], objects)
+    picture = tmp_path / "leads.png"
+    r = _run("--plot", str(picture), "first=", a1, b1, a2, b2, "second=", b1, a1)
+    assert r.returncode == 0, r.stderr
+    out = r.stdout
+    assert out.index("== first") < out.index("pooled over the 2 pairs") < out.index("== second")
+    second = out[out.index("== second"):]
+    assert "lead of the first: -50.0 points" in second and "pooled over" not in second  # one pair: no pooling
+    assert picture.stat().st_size > 0
+
+
+def test_a_group_without_whole_pairs_is_refused(tmp_path):
+    a = _evaluation(tmp_path / "a", [1, 0], ["x", "y"])
+    r = _run("one=", a, a, "two=", a)
+    assert r.returncode != 0 and "in group 'two'" in r.stderr
