@@ -16,7 +16,8 @@ schedule twice, and ``--jitter M`` moves the second run's grasp point M metres i
 random direction: with both, the agreement is the labels' own noise floor, how often a
 label flips when the grasp moves by a fraction of a patch pixel (2.1 mm). ``--timestep S``
 runs the second run's physics at S seconds a step instead of the scene's 2 ms (MuJoCo then
-softens any contact whose timeconst is below twice S, as it does for every model). Prints steps per
+softens any contact whose timeconst is below twice S, as it does for every model, unless
+``--no-refsafe`` turns that safeguard off and keeps every contact's own). Prints steps per
 episode, agreement with its Wilson interval, the disagreements by reason, and the wall time
 per episode.
 """
@@ -36,6 +37,7 @@ def main() -> None:
     from pushgrasp import headless
 
     headless()
+    import mujoco
     from tqdm import tqdm
 
     from pushgrasp.assets.index import load_objects
@@ -53,6 +55,8 @@ def main() -> None:
     p.add_argument("--against", choices=sorted(SCHEDULES), default="short", help="the second run's schedule")
     p.add_argument("--jitter", type=float, default=0.0, help="m the second run's grasp point moves")
     p.add_argument("--timestep", type=float, default=None, help="s per physics step of the second run")
+    p.add_argument("--no-refsafe", action="store_true",
+                   help="the second run keeps contacts' timeconst below twice the step (MuJoCo's refsafe off)")
     a = p.parse_args()
     if a.timestep is not None and a.timestep <= 0:
         p.error(f"--timestep must be > 0, got {a.timestep}")
@@ -82,6 +86,8 @@ def main() -> None:
             cell = cells[name].get(objects[k])
             if name == "second" and a.timestep:
                 cell.model.opt.timestep = a.timestep  # the servo targets still change every 20 ms
+            if name == "second" and a.no_refsafe:
+                cell.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_REFSAFE
             n0, t0 = cell.n_steps, time.perf_counter()
             try:
                 settle, still = schedule.settle_phases()
@@ -105,7 +111,8 @@ def main() -> None:
     n = sum(pairs.values())
     lo_ci, hi_ci = wilson(agree, n)
     print(f"second run: {a.against} schedule {other}, grasp point moved {1000 * a.jitter:g} mm, "
-          + (f"at {1000 * a.timestep:g} ms a step" if a.timestep else "at the scene's timestep"))
+          + (f"at {1000 * a.timestep:g} ms a step" if a.timestep else "at the scene's timestep")
+          + (", refsafe off" if a.no_refsafe else ""))
     print(f"{n} grasps (seed {a.seed}), both schedules run")
     for name in ("long", "second"):
         print(f"  {name:6s}: {np.mean(steps[name]):.0f} physics steps per episode (scene and grasp), "
