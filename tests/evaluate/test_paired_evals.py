@@ -19,16 +19,19 @@ def _evaluation(folder: Path, successes: list[int], objects: list[str]) -> str:
     return f"{folder}:model"
 
 
+def _two_pairs(tmp_path: Path) -> list[str]:
+    """Two pairs on objects a, a, b, b: 3 of 4 against 1 of 4, and 2 of 4 against 2 of 4."""
+    objects = ["a", "a", "b", "b"]
+    return [_evaluation(tmp_path / name, s, objects) for name, s in
+            (("a1", [1, 1, 1, 0]), ("b1", [1, 0, 0, 0]), ("a2", [1, 1, 0, 0]), ("b2", [1, 1, 0, 0]))]
+
+
 def _run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True)
 
 
 def test_pairs_are_reported_and_pooled(tmp_path):
-    objects = ["a", "a", "b", "b"]
-    a1 = _evaluation(tmp_path / "a1", [1, 1, 1, 0], objects)
-    b1 = _evaluation(tmp_path / "b1", [1, 0, 0, 0], objects)
-    a2 = _evaluation(tmp_path / "a2", [1, 1, 0, 0], objects)
-    b2 = _evaluation(tmp_path / "b2", [1, 1, 0, 0], objects)
+    a1, b1, a2, b2 = _two_pairs(tmp_path)
     r = _run(a1, b1, a2, b2)
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
@@ -49,11 +52,7 @@ def test_an_odd_count_or_other_episodes_is_refused(tmp_path):
 
 
 def test_named_groups_are_pooled_apart_and_drawn(tmp_path):
-    objects = ["a", "a", "b", "b"]
-    a1 = _evaluation(tmp_path / "a1", [1, 1, 1, 0], objects)
-    b1 = _evaluation(tmp_path / "b1", [1, 0, 0, 0], objects)
-    a2 = _evaluation(tmp_path / "a2", [1, 1, 0, 0], objects)
-    b2 = _evaluation(tmp_path / "b2", [1, 1, 0, 0], objects)
+    a1, b1, a2, b2 = _two_pairs(tmp_path)
     picture = tmp_path / "leads.png"
     r = _run("--plot", str(picture), "first=", a1, b1, a2, b2, "second=", b1, a1)
     assert r.returncode == 0, r.stderr
