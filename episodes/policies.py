@@ -112,13 +112,18 @@ def random_grasp() -> Callable[[Observation, np.random.Generator], GraspAction]:
     return policy
 
 
+def centroid_grasp(obs: Observation) -> GraspAction:
+    """The heuristic's grasp of ``obs``: at the silhouette's centroid, across its short axis."""
+    centre, _, axes = principal_axes(obs)
+    minor = axes[:, 0]
+    angle = math.degrees(math.atan2(minor[1], minor[0])) % 180.0
+    return GraspAction(centre, int(round(angle / S.ANGLE_STEP_DEG)) % S.N_ANGLES)
+
+
 def heuristic_grasp() -> Callable[[Observation, np.random.Generator], GraspAction]:
     """At the silhouette's centroid, the fingers closing across its short axis."""
     def policy(obs: Observation, rng: np.random.Generator) -> GraspAction:
-        centre, _, axes = principal_axes(obs)
-        minor = axes[:, 0]
-        angle = math.degrees(math.atan2(minor[1], minor[0])) % 180.0
-        return GraspAction(centre, int(round(angle / S.ANGLE_STEP_DEG)) % S.N_ANGLES)
+        return centroid_grasp(obs)
     return policy
 
 

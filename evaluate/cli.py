@@ -65,6 +65,9 @@ class EvalConfig:
     """More grasp models (runs or checkpoint files, comma-separated), e.g. trained on the same
     grasps from other seeds: each grasp is scored by the mean predicted success of the
     checkpoint's grasp head and theirs. Grasp episodes only."""
+    veto: float = 0.0
+    """Grasp where the heuristic does unless the model predicts that grasp succeeds less often
+    than this (then the model's best candidate); 0: off, the model's best always. Grasp episodes only."""
     workers: int = 1
     """Processes the episodes are spread over (one torch thread each when more than 1); with
     --backend ray and no --address, the CPUs of the local Ray instance. Does not change the results."""
@@ -86,6 +89,8 @@ class EvalConfig:
             raise ValueError(f"--candidates must be >= 1, got {self.candidates}")
         if self.threads < 0:
             raise ValueError(f"--threads must be >= 0 (0 = torch's default), got {self.threads}")
+        if not 0.0 <= self.veto < 1.0:
+            raise ValueError(f"--veto is a predicted success in [0, 1), got {self.veto}")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
         from pushgrasp.backends import check
@@ -107,7 +112,7 @@ def _policies(cfg: EvalConfig, net, norm: dict, device, task: str) -> dict:
     if task == "grasp":
         chosen = {"candidates": cfg.candidates} if cfg.candidates is not None else {}
         model = make("grasp", "model", net=net, device=device, symmetries=cfg.symmetries, axes=cfg.axes,
-                     ensemble=_ensemble(cfg), **chosen)
+                     ensemble=_ensemble(cfg), veto=cfg.veto, **chosen)
         return {"model": model, **{b: make("grasp", b) for b in cfg.baselines}}
     return {"model": make("push", "model", net=net, norm=norm, device=device),
             "no push": make("push", "no push"), "random": make("push", "random")}
@@ -191,7 +196,7 @@ def _key(cfg: EvalConfig) -> str:
 
     fields = {k: v for k, v in dataclasses.asdict(cfg).items()
               if k not in ("out", "episodes", "rollout_images", "workers", "threads", "backend", "address")
-              and not (k == "ensemble" and not v)}  # as before --ensemble existed: unfinished runs resume
+              and not (k in ("ensemble", "veto") and not v)}  # as before these existed: unfinished runs resume
     h = hashlib.sha256(json.dumps(fields, sort_keys=True, default=str).encode())
     for path in (cfg.checkpoint, *cfg.ensemble):
         h.update(checkpoint_path(path).read_bytes())
@@ -247,6 +252,8 @@ def run(cfg: EvalConfig) -> dict:
         if "grasp" not in tasks:
             raise ValueError("--ensemble scores grasps: it needs --task grasp or all, with a grasp head")
         _ensemble(cfg)  # each one there and with a grasp head, before any episode
+    if cfg.veto and "grasp" not in tasks:
+        raise ValueError("--veto chooses grasps: it needs --task grasp or all, with a grasp head")
     out = Path(cfg.out) if cfg.out else (Path(cfg.checkpoint) if Path(cfg.checkpoint).is_dir()
                                          else Path(cfg.checkpoint).parent) / "eval"
     out.mkdir(parents=True, exist_ok=True)

@@ -16,6 +16,12 @@ seeds) each (point, angle) is scored by the mean predicted success of all of the
 logit of that mean (``mean_success_logit``); each network reads the patches its own modality
 asks for.
 
+With ``veto`` (a probability) the chooser grasps where the heuristic does (the silhouette's
+centroid, across its short axis) unless the network predicts that grasp succeeds less often
+than ``veto``; then it takes its own best candidate, the same one it takes without ``veto``. The
+network only vetoes the heuristic's grasp, so each episode is the heuristic's or the
+network's own.
+
 With ``symmetries`` the score of each (patch, angle) is the mean logit over the eight
 quarter turns and mirror images of the patch, each read at the angle that the transform
 maps the grasp to (``learn.augment``). A top-down grasp's outcome does not change when the
@@ -28,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from pushgrasp.dataset import schema as S
-from pushgrasp.episodes.policies import GraspAction, PushAction
+from pushgrasp.episodes.policies import GraspAction, PushAction, centroid_grasp
 from pushgrasp.episodes.scene import (
     PUSH_HEIGHT,
     PUSH_REACH,
@@ -96,12 +102,14 @@ class GraspChooser:
     """Policy (observation, rng) -> the GraspAction with the highest predicted success."""
 
     def __init__(self, net, device="cpu", candidates: int = CANDIDATES, symmetries: bool = False,
-                 axes: bool = False, ensemble: tuple = ()):
+                 axes: bool = False, ensemble: tuple = (), veto: float = 0.0):
+        if not 0.0 <= veto < 1.0:
+            raise ValueError(f"veto is a predicted success in [0, 1), got {veto}")
         for n in (net, *ensemble):
             if "grasp" not in n.tasks:
                 raise ValueError(f"the checkpoint has no grasp head (it has {', '.join(n.tasks)})")
         self.net, self.device, self.candidates, self.symmetries = net, device, candidates, symmetries
-        self.axes, self.ensemble = axes, tuple(ensemble)
+        self.axes, self.ensemble, self.veto = axes, tuple(ensemble), veto
 
     def scores(self, obs: Observation, points: np.ndarray) -> np.ndarray:
         """(K, 18) grasp logits of the K table ``points``: the network's, or with an ensemble
@@ -115,6 +123,11 @@ class GraspChooser:
 
     def __call__(self, obs: Observation, rng: np.random.Generator) -> GraspAction:
         cands = np.array([xy for xy, _ in samples_on_mask(obs, rng, self.candidates)])
+        if self.veto:  # after the draws, so a vetoed grasp gives way to the model's own choice
+            centroid = centroid_grasp(obs)
+            p = float(1 / (1 + np.exp(-self.scores(obs, centroid.xy[None])[0, centroid.angle_index])))
+            if p >= self.veto:
+                return GraspAction(centroid.xy, centroid.angle_index, p)
         if self.axes:  # after the draws, so the sampled points are the same with and without
             cands = np.vstack([cands, axis_points(obs)])
         scores = self.scores(obs, cands)
@@ -124,11 +137,12 @@ class GraspChooser:
 
 def grasp_model(net=None, checkpoint: str | None = None, device="cpu", candidates: int = CANDIDATES,
                 symmetries: bool = False, axes: bool = False, threads: int = 0,
-                ensemble: tuple = ()) -> GraspChooser:
+                ensemble: tuple = (), veto: float = 0.0) -> GraspChooser:
     """The registry's grasp "model" policy, from a network or a train-mtl run (or its
     checkpoint file); ``threads`` > 0 sets torch's CPU threads first. ``ensemble``: more models
     whose predicted success is averaged with its own, networks beside ``net`` or runs and
-    checkpoint files beside ``checkpoint``. Its ``fingerprint`` is the first 24 hex digits of
+    checkpoint files beside ``checkpoint``. ``veto``: grasp as the heuristic does unless the
+models predict its grasp succeeds less often than that. Its ``fingerprint`` is the first 24 hex digits of
     the SHA-256 of the checkpoint's bytes (of every checkpoint's in turn, with an ensemble;
     None for networks given directly)."""
     fingerprint = None
@@ -146,7 +160,7 @@ def grasp_model(net=None, checkpoint: str | None = None, device="cpu", candidate
             h.update(checkpoint_path(path).read_bytes())
         net, ensemble = load(checkpoint)[0], tuple(load(path)[0] for path in ensemble)
         fingerprint = h.hexdigest()[:24]
-    chooser = GraspChooser(net, device, candidates, symmetries, axes, ensemble)
+    chooser = GraspChooser(net, device, candidates, symmetries, axes, ensemble, veto)
     chooser.fingerprint = fingerprint
     return chooser
 

@@ -1,5 +1,6 @@
 """Each CLI end to end on a tiny budget, outputs reloaded and checked."""
 
+import csv
 import json
 
 import numpy as np
@@ -95,6 +96,31 @@ def test_an_ensemble_evaluation_names_its_members_and_refuses_one_without_a_gras
     assert evaluate(["--checkpoint", str(run_dir), "--task", "grasp", "--episodes", "1", "--ensemble",
                      str(tmp_path / "p"), "--out", str(tmp_path / "c")]) == 2
     assert "--ensemble" in capsys.readouterr().err and not (tmp_path / "c" / "episodes.csv").exists()
+
+
+def test_a_veto_evaluation_grasps_as_the_heuristic_or_as_the_model_alone(run_dir, tmp_path, capsys):
+    """Each episode of a veto policy is the heuristic's grasp or the model's own, so at the two
+    ends of the threshold its outcomes are the heuristic's and the model's, episode by episode."""
+    from pushgrasp.evaluate.cli import _key
+
+    cfg = dict(checkpoint=str(run_dir), task="grasp", episodes=4, baselines=("heuristic",), rollout_images=0)
+    evaluate_run(EvalConfig(**cfg, out=str(tmp_path / "plain")))
+    evaluate_run(EvalConfig(**cfg, veto=1e-12, out=str(tmp_path / "low")))
+    evaluate_run(EvalConfig(**cfg, veto=1 - 1e-12, out=str(tmp_path / "high")))
+    def grasps(folder, policy):  # episode -> (x, y, angle, success)
+        with open(tmp_path / folder / "episodes.csv", newline="") as f:
+            return {r["episode"]: (r["x"], r["y"], r["angle_index"], r["success"]) for r in csv.DictReader(f)
+                    if r["policy"] == policy}
+
+    heuristic, model = grasps("plain", "heuristic"), grasps("plain", "model")
+    assert len(heuristic) == 4 and heuristic != model
+    assert grasps("low", "model") == heuristic
+    assert grasps("high", "model") == model
+    assert _key(EvalConfig(**cfg)) != _key(EvalConfig(**cfg, veto=0.5))  # never resumed as the other
+    assert _key(EvalConfig(**cfg)) == _key(EvalConfig(**cfg, veto=0.0))
+    assert evaluate(["--checkpoint", str(run_dir), "--task", "grasp", "--episodes", "1", "--veto", "1",
+                     "--out", str(tmp_path / "bad")]) == 2
+    assert "--veto" in capsys.readouterr().err and not (tmp_path / "bad").exists()
 
 
 def test_missing_head_is_named(data, tmp_path, capsys):

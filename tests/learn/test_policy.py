@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -112,3 +114,32 @@ def test_each_member_reads_its_own_modality(net, bar):
 def test_every_member_needs_a_grasp_head(net):
     with pytest.raises(ValueError, match="no grasp head"):
         GraspChooser(net, ensemble=(MultiTaskNet("small", ("push",)),))
+
+
+@pytest.fixture
+def textured(bar):
+    """The bar, its frame noise so that every window reads differently."""
+    rgb = np.random.default_rng(4).integers(0, 256, bar.rgb.shape, dtype=np.uint8)
+    return dataclasses.replace(bar, rgb=rgb)
+
+
+def test_a_veto_keeps_the_heuristics_grasp_unless_the_model_scores_it_below(net, textured):
+    from pushgrasp.episodes.policies import centroid_grasp
+
+    heuristic = centroid_grasp(textured)
+    logit = GraspChooser(net).scores(textured, heuristic.xy[None])[0, heuristic.angle_index]
+    p = float(1 / (1 + np.exp(-logit)))
+    kept = GraspChooser(net, candidates=8, veto=p)(textured, np.random.default_rng(5))
+    np.testing.assert_array_equal(kept.xy, heuristic.xy)
+    assert kept.angle_index == heuristic.angle_index and kept.probability == pytest.approx(p)
+    vetoed = GraspChooser(net, candidates=8, veto=float(np.nextafter(p, 1.0)))(textured, np.random.default_rng(5))
+    own = GraspChooser(net, candidates=8)(textured, np.random.default_rng(5))
+    np.testing.assert_array_equal(vetoed.xy, own.xy)  # the model's own choice, from the same draws
+    assert (vetoed.angle_index, vetoed.probability) == (own.angle_index, own.probability)
+    assert not np.array_equal(own.xy, heuristic.xy)
+
+
+@pytest.mark.parametrize("veto", [-0.1, 1.0])
+def test_a_veto_is_a_probability_below_one(net, veto):
+    with pytest.raises(ValueError, match="veto"):
+        GraspChooser(net, veto=veto)
