@@ -142,9 +142,9 @@ def grasp_model(net=None, checkpoint: str | None = None, device="cpu", candidate
     checkpoint file); ``threads`` > 0 sets torch's CPU threads first. ``ensemble``: more models
     whose predicted success is averaged with its own, networks beside ``net`` or runs and
     checkpoint files beside ``checkpoint``. ``veto``: grasp as the heuristic does unless the
-models predict its grasp succeeds less often than that. Its ``fingerprint`` is the first 24 hex digits of
-    the SHA-256 of the checkpoint's bytes (of every checkpoint's in turn, with an ensemble;
-    None for networks given directly)."""
+    models predict its grasp succeeds less often than that. Its ``fingerprint`` is the first 24
+    hex digits of the SHA-256 of the checkpoint's bytes (of every checkpoint's in turn, with an
+    ensemble; None for networks given directly)."""
     fingerprint = None
     if net is None:
         import hashlib

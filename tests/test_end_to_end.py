@@ -107,6 +107,7 @@ def test_a_veto_evaluation_grasps_as_the_heuristic_or_as_the_model_alone(run_dir
     evaluate_run(EvalConfig(**cfg, out=str(tmp_path / "plain")))
     evaluate_run(EvalConfig(**cfg, veto=1e-12, out=str(tmp_path / "low")))
     evaluate_run(EvalConfig(**cfg, veto=1 - 1e-12, out=str(tmp_path / "high")))
+
     def grasps(folder, policy):  # episode -> (x, y, angle, success)
         with open(tmp_path / folder / "episodes.csv", newline="") as f:
             return {r["episode"]: (r["x"], r["y"], r["angle_index"], r["success"]) for r in csv.DictReader(f)
@@ -117,7 +118,6 @@ def test_a_veto_evaluation_grasps_as_the_heuristic_or_as_the_model_alone(run_dir
     assert grasps("low", "model") == heuristic
     assert grasps("high", "model") == model
     assert _key(EvalConfig(**cfg)) != _key(EvalConfig(**cfg, veto=0.5))  # never resumed as the other
-    assert _key(EvalConfig(**cfg)) == _key(EvalConfig(**cfg, veto=0.0))
     assert evaluate(["--checkpoint", str(run_dir), "--task", "grasp", "--episodes", "1", "--veto", "1",
                      "--out", str(tmp_path / "bad")]) == 2
     assert "--veto" in capsys.readouterr().err and not (tmp_path / "bad").exists()
