@@ -1,0 +1,171 @@
+"""How often any grasp of the chooser's kind holds: the success no grasp policy can pass on an
+evaluation's seeded episodes.
+
+    $ .venv/bin/python benchmarks/grasp_ceiling.py --objects oofval --split test --episodes 400 \
+          ev-a:heuristic ev-a:model ev-a:random ev-b:model --tries 100 --until 1000 --csv ceiling.csv
+
+Each argument RUN:POLICY names a policy of an `evaluate-in-sim --out RUN` folder; all must hold
+the evaluation's episodes (--objects, --split, --seed, --episodes as it ran; checked on the
+object each episode drew). An episode any of them won is graspable. On every episode the
+first of them lost, the scene is set up again from the episode's seed (the same object and
+pose every policy met) and random grasps are run one after another, each a uniformly drawn
+point of the silhouette and one of the 18 angles (what the model chooser scores), with the
+evaluation's long schedule: ``--tries`` of them, then more while none has held, up to
+``--until``.
+
+Prints the first policy's success, the share of episodes some listed policy won, and the
+ceiling (the share of episodes in which some grasp held, a listed policy's or a try's), each
+with its Wilson interval and its 95% interval over objects; then, over the searched episodes,
+the share of random grasps that held (how rare a grasp that holds is where the first policy's
+failed) and the objects on which none did. A ceiling found this way is a lower bound: a grasp
+rarer than one in ``--until`` can be missed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import csv
+import sys
+
+import numpy as np
+
+SEARCH_SALT = 7919  # the tries draw from their own stream, apart from every policy's
+
+_WORKER: dict = {}
+
+
+def _prepare(objects: str | None, split: str, seed: int, tries: int, until: int) -> None:
+    from pushgrasp.assets.index import load_objects
+    from pushgrasp.evaluate.rollouts import EvalEpisodes
+
+    _WORKER["eps"] = EvalEpisodes(load_objects(objects).split(split), seed, "grasp")
+    _WORKER["tries"], _WORKER["until"] = tries, until
+
+
+def _search(i: int) -> dict:
+    """Random grasps on episode i's scene: ``tries`` of them, then more while none has held,
+    up to ``until``. Its row: how many ran, how many held, the first that held."""
+    from pushgrasp.episodes.policies import make
+    from pushgrasp.episodes.scene import Discard, observe
+    from pushgrasp.episodes.tasks import execute_grasp
+
+    eps, policy = _WORKER["eps"], make("grasp", "random")
+    rng = np.random.default_rng([eps.seed_of(i), SEARCH_SALT])
+    row = {"episode": i, "object_id": None, "tries": 0, "held": 0, "first_held": None}
+    reasons = collections.Counter()
+    while row["tries"] < _WORKER["until"] and not (row["held"] and row["tries"] >= _WORKER["tries"]):
+        cell, scene = eps.get(i)
+        row["object_id"] = cell.obj.object_id
+        try:
+            obs = observe(cell, scene)
+        except Discard as err:  # the evaluation discarded it too: no policy met it
+            return row | {"reasons": f"scene: {err}"}
+        row["tries"] += 1
+        try:
+            action = policy(obs, rng)
+            outcome = execute_grasp(cell, action)
+            held, reason = outcome.success, outcome.reason
+        except Discard as err:
+            held, reason = False, str(err)
+        reasons[reason] += 1
+        if held and not row["held"]:
+            row |= {"first_held": row["tries"], "x": float(action.xy[0]), "y": float(action.xy[1]),
+                    "angle_index": action.angle_index}
+        row["held"] += int(held)
+    return row | {"reasons": "; ".join(f"{k} {v}" for k, v in reasons.most_common())}
+
+
+def _rate(name: str, wins: list[int], objects: list[str]) -> str:
+    from pushgrasp.evaluate.stats import difference_by_object, wilson
+
+    lo, hi = wilson(sum(wins), len(wins))
+    by_object = difference_by_object(wins, [0] * len(wins), objects)["ci95_by_object"]
+    return (f"{name:<34} {sum(wins):>4} / {len(wins)}  {100 * np.mean(wins):5.1f}%  Wilson [{100 * lo:.1f}, "
+            f"{100 * hi:.1f}]  over objects [{100 * by_object[0]:.1f}, {100 * by_object[1]:.1f}]")
+
+
+def main() -> None:
+    from pushgrasp import headless
+
+    headless()
+    from tqdm import tqdm
+
+    from pushgrasp.backends import run_jobs
+    from pushgrasp.evaluate.cli import grasp_outcomes
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("runs", nargs="+", metavar="RUN:POLICY", help="the first one's lost episodes are searched")
+    p.add_argument("--objects", default=None, help="the evaluation's object set (default: the shipped one)")
+    p.add_argument("--split", default="test")
+    p.add_argument("--seed", type=int, default=0, help="the evaluation's --seed")
+    p.add_argument("--episodes", type=int, required=True, help="the evaluation's --episodes")
+    p.add_argument("--tries", type=int, default=100, help="random grasps tried on each searched episode")
+    p.add_argument("--until", type=int, default=None,
+                   help="go on past --tries while none has held, up to this many (default: --tries)")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--csv", default=None, help="write one row per searched episode here")
+    a = p.parse_args()
+    a.until = a.tries if a.until is None else a.until
+    if a.tries < 1 or a.episodes < 1 or a.until < a.tries:
+        p.error("--tries and --episodes must be at least 1, and --until at least --tries")
+
+    won, objects = {}, {}
+    for spec in a.runs:
+        folder, _, policy = spec.rpartition(":")
+        if not folder:
+            p.error(f"{spec}: expected RUN_FOLDER:POLICY, e.g. eval:heuristic")
+        try:
+            rows = grasp_outcomes(folder, policy)
+        except FileNotFoundError:
+            sys.exit(f"{folder}/episodes.csv: no such file (is {folder} an evaluate-in-sim output folder?)")
+        if sorted(rows) != list(range(a.episodes)):
+            sys.exit(f"{spec} holds {len(rows)} grasp episodes, not episodes 0..{a.episodes - 1}")
+        for i, (_, obj) in rows.items():
+            if objects.setdefault(i, obj) != obj:
+                sys.exit(f"episode {i} drew {objects[i]} in one run and {obj} in {spec}: not the same episodes")
+        won[spec] = rows
+    episodes = list(range(a.episodes))
+    first = won[a.runs[0]]
+    lost = [i for i in episodes if not first[i][0]]
+
+    found = {}
+    with tqdm(total=len(lost), desc="search", unit="ep", mininterval=30 if not sys.stderr.isatty() else 0.1) as bar:
+        for row in run_jobs(_search, lost, min(a.workers, max(1, len(lost))), init=_prepare,
+                            initargs=(a.objects, a.split, a.seed, a.tries, a.until)):
+            if row["object_id"] != objects[row["episode"]]:
+                sys.exit(f"episode {row['episode']} drew {row['object_id']} here and {objects[row['episode']]} "
+                         "in the evaluation: give the evaluation's --objects, --split and --seed")
+            found[row["episode"]] = row
+            bar.update(1)
+
+    names = [objects[i] for i in episodes]
+    any_listed = [int(any(won[s][i][0] for s in a.runs)) for i in episodes]
+    ceiling = [int(any_listed[i] or (i in found and found[i]["held"] > 0)) for i in episodes]
+    print(f"{a.episodes} episodes on {len(set(names))} objects; {len(lost)} lost by {a.runs[0]}, on each "
+          f"{a.tries} random grasps, then up to {a.until} while none held")
+    print(_rate(a.runs[0], [first[i][0] for i in episodes], names))
+    print(_rate("any listed policy", any_listed, names))
+    print(_rate("ceiling (some grasp held)", ceiling, names))
+    full = [r for r in found.values() if r["tries"] >= a.tries]
+    if full:
+        share = np.array([r["held"] / r["tries"] for r in full])
+        print(f"on the {len(full)} searched episodes: share of random grasps that held, mean {share.mean():.3f}, "
+              f"median {np.median(share):.3f}, quartiles {np.percentile(share, 25):.3f} / "
+              f"{np.percentile(share, 75):.3f}; none held in {int((share == 0).sum())}")
+    late = sorted(r["first_held"] for r in found.values() if r["first_held"] and r["first_held"] > a.tries)
+    if late:
+        print(f"held only past {a.tries} tries: {len(late)} episodes, first at {', '.join(map(str, late))}")
+    never = collections.Counter(r["object_id"] for r in found.values() if r["held"] == 0)
+    for obj, n in sorted(never.items()):
+        print(f"  no grasp held in {n} of the {names.count(obj)} episodes of {obj}")
+    if a.csv:
+        keys = ["episode", "object_id", "tries", "held", "first_held", "x", "y", "angle_index", "reasons"]
+        with open(a.csv, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=keys)
+            w.writeheader()
+            w.writerows(found[i] for i in sorted(found))
+
+
+if __name__ == "__main__":
+    main()
