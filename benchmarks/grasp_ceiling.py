@@ -35,12 +35,27 @@ SEARCH_SALT = 7919  # the tries draw from their own stream, apart from every pol
 _WORKER: dict = {}
 
 
-def _prepare(objects: str | None, split: str, seed: int, tries: int, until: int) -> None:
+def _prepare(objects: str | None, split: str, seed: int, tries: int, until: int, models: tuple = ()) -> None:
     from pushgrasp.assets.index import load_objects
     from pushgrasp.evaluate.rollouts import EvalEpisodes
+    from pushgrasp.learn.policy import grasp_model
 
     _WORKER["eps"] = EvalEpisodes(load_objects(objects).split(split), seed, "grasp")
     _WORKER["tries"], _WORKER["until"] = tries, until
+    _WORKER["models"] = [grasp_model(checkpoint=m, threads=1) for m in models]
+
+
+def _model_rows(scores: list[list[float]], held: list[bool]) -> dict:
+    """Per model, over an episode's first ``tries`` grasps: the AUC of its logits for held
+    against not (None unless both happened), and whether its best-scored grasp held."""
+    from pushgrasp.learn.train import roc_auc
+
+    out = {}
+    y = np.array(held, dtype=bool)
+    for k, logits in enumerate(np.array(scores).T if scores else []):
+        out[f"auc_m{k}"] = roc_auc(logits, y) if 0 < y.sum() < len(y) else None
+        out[f"best_held_m{k}"] = int(y[int(np.argmax(logits))])
+    return out
 
 
 def _search(i: int) -> dict:
@@ -52,8 +67,8 @@ def _search(i: int) -> dict:
 
     eps, policy = _WORKER["eps"], make("grasp", "random")
     rng = np.random.default_rng([eps.seed_of(i), SEARCH_SALT])
-    row = {"episode": i, "object_id": None, "tries": 0, "held": 0, "first_held": None}
-    reasons = collections.Counter()
+    row = {"episode": i, "object_id": None, "tries": 0, "held": 0, "held_in_tries": 0, "first_held": None}
+    reasons, scores, outcomes = collections.Counter(), [], []
     while row["tries"] < _WORKER["until"] and not (row["held"] and row["tries"] >= _WORKER["tries"]):
         cell, scene = eps.get(i)
         row["object_id"] = cell.obj.object_id
@@ -62,6 +77,7 @@ def _search(i: int) -> dict:
         except Discard as err:  # the evaluation discarded it too: no policy met it
             return row | {"reasons": f"scene: {err}"}
         row["tries"] += 1
+        action = None
         try:
             action = policy(obs, rng)
             outcome = execute_grasp(cell, action)
@@ -69,11 +85,15 @@ def _search(i: int) -> dict:
         except Discard as err:
             held, reason = False, str(err)
         reasons[reason] += 1
+        if _WORKER["models"] and action is not None and row["tries"] <= _WORKER["tries"]:
+            scores.append([float(m.scores(obs, action.xy[None])[0, action.angle_index]) for m in _WORKER["models"]])
+            outcomes.append(bool(held))
         if held and not row["held"]:
             row |= {"first_held": row["tries"], "x": float(action.xy[0]), "y": float(action.xy[1]),
                     "angle_index": action.angle_index}
         row["held"] += int(held)
-    return row | {"reasons": "; ".join(f"{k} {v}" for k, v in reasons.most_common())}
+        row["held_in_tries"] += int(held and row["tries"] <= _WORKER["tries"])
+    return row | _model_rows(scores, outcomes) | {"reasons": "; ".join(f"{k} {v}" for k, v in reasons.most_common())}
 
 
 def _rate(name: str, wins: list[int], objects: list[str]) -> str:
@@ -103,12 +123,16 @@ def main() -> None:
     p.add_argument("--tries", type=int, default=100, help="random grasps tried on each searched episode")
     p.add_argument("--until", type=int, default=None,
                    help="go on past --tries while none has held, up to this many (default: --tries)")
+    p.add_argument("--score", action="append", default=[], metavar="CHECKPOINT",
+                   help="a grasp model that scores every try (of the first --tries); repeat for more")
+    p.add_argument("--also-won", type=int, default=0, metavar="N",
+                   help="also try the first N episodes the first policy won, to compare the models' scores there")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--csv", default=None, help="write one row per searched episode here")
     a = p.parse_args()
     a.until = a.tries if a.until is None else a.until
-    if a.tries < 1 or a.episodes < 1 or a.until < a.tries:
-        p.error("--tries and --episodes must be at least 1, and --until at least --tries")
+    if a.tries < 1 or a.episodes < 1 or a.until < a.tries or a.also_won < 0:
+        p.error("--tries and --episodes must be at least 1, --until at least --tries, --also-won at least 0")
 
     won, objects = {}, {}
     for spec in a.runs:
@@ -128,11 +152,13 @@ def main() -> None:
     episodes = list(range(a.episodes))
     first = won[a.runs[0]]
     lost = [i for i in episodes if not first[i][0]]
+    contrast = [i for i in episodes if first[i][0]][:a.also_won]
 
     found = {}
-    with tqdm(total=len(lost), desc="search", unit="ep", mininterval=30 if not sys.stderr.isatty() else 0.1) as bar:
-        for row in run_jobs(_search, lost, min(a.workers, max(1, len(lost))), init=_prepare,
-                            initargs=(a.objects, a.split, a.seed, a.tries, a.until)):
+    jobs = lost + contrast
+    with tqdm(total=len(jobs), desc="search", unit="ep", mininterval=30 if not sys.stderr.isatty() else 0.1) as bar:
+        for row in run_jobs(_search, jobs, min(a.workers, max(1, len(jobs))), init=_prepare,
+                            initargs=(a.objects, a.split, a.seed, a.tries, a.until, tuple(a.score))):
             if row["object_id"] != objects[row["episode"]]:
                 sys.exit(f"episode {row['episode']} drew {row['object_id']} here and {objects[row['episode']]} "
                          "in the evaluation: give the evaluation's --objects, --split and --seed")
@@ -147,20 +173,30 @@ def main() -> None:
     print(_rate(a.runs[0], [first[i][0] for i in episodes], names))
     print(_rate("any listed policy", any_listed, names))
     print(_rate("ceiling (some grasp held)", ceiling, names))
-    full = [r for r in found.values() if r["tries"] >= a.tries]
-    if full:
-        share = np.array([r["held"] / r["tries"] for r in full])
-        print(f"on the {len(full)} searched episodes: share of random grasps that held, mean {share.mean():.3f}, "
+    for label, group in ((f"lost by {a.runs[0]}", lost), (f"won by {a.runs[0]}", contrast)):
+        full = [found[i] for i in group if found[i]["tries"] >= a.tries]
+        if not full:
+            continue
+        share = np.array([r["held_in_tries"] / a.tries for r in full])
+        print(f"{len(full)} episodes {label}: share of the {a.tries} random grasps that held, mean {share.mean():.3f}, "
               f"median {np.median(share):.3f}, quartiles {np.percentile(share, 25):.3f} / "
               f"{np.percentile(share, 75):.3f}; none held in {int((share == 0).sum())}")
+        for k, model in enumerate(a.score):
+            aucs = [r[f"auc_m{k}"] for r in full if r.get(f"auc_m{k}") is not None]
+            best = [r[f"best_held_m{k}"] for r in full]
+            print(f"  {model}: its best-scored try held in {sum(best)} of {len(best)} "
+                  f"({100 * np.mean(best):.1f}%; a random one of the tries, {100 * share.mean():.1f}%); "
+                  f"within an episode, AUC of its score for held against not, mean {np.mean(aucs):.3f} "
+                  f"over the {len(aucs)} episodes with both")
     late = sorted(r["first_held"] for r in found.values() if r["first_held"] and r["first_held"] > a.tries)
     if late:
         print(f"held only past {a.tries} tries: {len(late)} episodes, first at {', '.join(map(str, late))}")
-    never = collections.Counter(r["object_id"] for r in found.values() if r["held"] == 0)
+    never = collections.Counter(found[i]["object_id"] for i in lost if found[i]["held"] == 0)
     for obj, n in sorted(never.items()):
         print(f"  no grasp held in {n} of the {names.count(obj)} episodes of {obj}")
     if a.csv:
-        keys = ["episode", "object_id", "tries", "held", "first_held", "x", "y", "angle_index", "reasons"]
+        keys = ["episode", "object_id", "tries", "held", "held_in_tries", "first_held", "x", "y", "angle_index",
+                *[f"{m}_m{k}" for k in range(len(a.score)) for m in ("auc", "best_held")], "reasons"]
         with open(a.csv, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=keys)
             w.writeheader()
