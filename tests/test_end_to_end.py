@@ -123,6 +123,59 @@ def test_a_veto_evaluation_grasps_as_the_heuristic_or_as_the_model_alone(run_dir
     assert "--veto" in capsys.readouterr().err and not (tmp_path / "bad").exists()
 
 
+def test_the_grasp_ceiling_tries_the_lost_scenes_and_a_grasp_it_found_holds_again(run_dir, tmp_path):
+    """benchmarks/grasp_ceiling.py: every episode the first policy lost is tried on its own
+    scene; a grasp it reports as held holds when run again on that scene; the ceiling is at
+    least the listed policies' union; another episode count is refused."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from pushgrasp.assets.index import load_objects
+    from pushgrasp.episodes.policies import GraspAction
+    from pushgrasp.episodes.scene import observe
+    from pushgrasp.episodes.tasks import execute_grasp
+    from pushgrasp.evaluate.rollouts import EvalEpisodes
+
+    episodes = 6
+    evaluate_run(EvalConfig(checkpoint=str(run_dir), task="grasp", episodes=episodes, baselines=("random",),
+                            out=str(tmp_path / "e"), rollout_images=0))
+    with open(tmp_path / "e" / "episodes.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f)]
+    random_lost = {int(r["episode"]) for r in rows if r["policy"] == "random" and r["success"] == "0"}
+    assert random_lost, "the fixture's episodes give the search nothing to try"
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "grasp_ceiling.py"
+    args = [sys.executable, str(script), f"{tmp_path / 'e'}:random", f"{tmp_path / 'e'}:model", "--tries", "2",
+            "--until", "3", "--workers", "1", "--score", str(run_dir)]
+    r = subprocess.run([*args, "--episodes", str(episodes), "--csv", str(tmp_path / "c.csv")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    with open(tmp_path / "c.csv", newline="") as f:
+        tried = {int(t["episode"]): t for t in csv.DictReader(f)}
+    assert set(tried) == random_lost
+    eps = EvalEpisodes(load_objects(None).split("test"), 0, "grasp")
+    for i, t in tried.items():
+        held, n = int(t["held"]), int(t["tries"])
+        assert 2 <= n <= 3 and 0 <= held <= n and (n == 2 or held <= 1)  # past --tries only while none held
+        assert t["best_held_m0"] in ("0", "1")
+        if held:
+            cell, scene = eps.get(i)
+            observe(cell, scene)
+            again = GraspAction(np.array([float(t["x"]), float(t["y"])]), int(t["angle_index"]))
+            assert execute_grasp(cell, again).success
+    def line(name):
+        return next(x for x in r.stdout.splitlines() if x.startswith(name))
+
+    model_won = {int(x["episode"]) for x in rows if x["policy"] == "model" and x["success"] == "1"}
+    lost_by_both = random_lost - model_won
+    never = {i for i in lost_by_both if not int(tried[i]["held"])}
+    assert f"{episodes - len(random_lost)} / {episodes}" in line(f"{tmp_path / 'e'}:random")
+    assert f"{episodes - len(lost_by_both)} / {episodes}" in line("any listed policy")
+    assert f"{episodes - len(never)} / {episodes}" in line("ceiling (some grasp held)")
+    bad = subprocess.run([*args, "--episodes", str(episodes + 1)], capture_output=True, text=True)
+    assert bad.returncode != 0 and "not episodes 0.." in bad.stderr
+
+
 def test_missing_head_is_named(data, tmp_path, capsys):
     train_run(TrainConfig(data=(str(data),), out=str(tmp_path / "g"), n_grasp=4, iters=1, batch=4))
     assert evaluate(["--checkpoint", str(tmp_path / "g"), "--task", "push", "--episodes", "1"]) == 2
