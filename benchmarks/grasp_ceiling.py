@@ -184,10 +184,11 @@ def main() -> None:
         for k, model in enumerate(a.score):
             aucs = [r[f"auc_m{k}"] for r in full if r.get(f"auc_m{k}") is not None]
             best = [r[f"best_held_m{k}"] for r in full]
+            ranking = (f"mean {np.mean(aucs):.3f} over the {len(aucs)} episodes with both" if aucs
+                       else "none: no episode had tries that held and tries that did not")
             print(f"  {model}: its best-scored try held in {sum(best)} of {len(best)} "
                   f"({100 * np.mean(best):.1f}%; a random one of the tries, {100 * share.mean():.1f}%); "
-                  f"within an episode, AUC of its score for held against not, mean {np.mean(aucs):.3f} "
-                  f"over the {len(aucs)} episodes with both")
+                  f"within an episode, AUC of its score for held against not, {ranking}")
     late = sorted(r["first_held"] for r in found.values() if r["first_held"] and r["first_held"] > a.tries)
     if late:
         print(f"held only past {a.tries} tries: {len(late)} episodes, first at {', '.join(map(str, late))}")

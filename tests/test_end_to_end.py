@@ -163,6 +163,7 @@ def test_the_grasp_ceiling_tries_the_lost_scenes_and_a_grasp_it_found_holds_agai
             observe(cell, scene)
             again = GraspAction(np.array([float(t["x"]), float(t["y"])]), int(t["angle_index"]))
             assert execute_grasp(cell, again).success
+
     def line(name):
         return next(x for x in r.stdout.splitlines() if x.startswith(name))
 
