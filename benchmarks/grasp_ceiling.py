@@ -112,7 +112,7 @@ def main() -> None:
     from tqdm import tqdm
 
     from pushgrasp.backends import run_jobs
-    from pushgrasp.evaluate.cli import grasp_outcomes
+    from pushgrasp.evaluate.cli import policy_outcomes
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("runs", nargs="+", metavar="RUN:POLICY", help="the first one's lost episodes are searched")
@@ -136,13 +136,10 @@ def main() -> None:
 
     won, objects = {}, {}
     for spec in a.runs:
-        folder, _, policy = spec.rpartition(":")
-        if not folder:
-            p.error(f"{spec}: expected RUN_FOLDER:POLICY, e.g. eval:heuristic")
         try:
-            rows = grasp_outcomes(folder, policy)
-        except FileNotFoundError:
-            sys.exit(f"{folder}/episodes.csv: no such file (is {folder} an evaluate-in-sim output folder?)")
+            rows = policy_outcomes(spec)
+        except ValueError as err:
+            sys.exit(str(err))
         if sorted(rows) != list(range(a.episodes)):
             sys.exit(f"{spec} holds {len(rows)} grasp episodes, not episodes 0..{a.episodes - 1}")
         for i, (_, obj) in rows.items():

@@ -26,23 +26,16 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 
 def outcomes(spec: str) -> dict[int, tuple[int, str]]:
-    """RUN:POLICY -> episode -> (success, object id) of its grasp episodes."""
-    folder, _, policy = spec.rpartition(":")
-    if not folder:
-        sys.exit(f"{spec}: expected RUN_FOLDER:POLICY, e.g. eval:model")
-    from pushgrasp.evaluate.cli import grasp_outcomes
+    """RUN:POLICY -> episode -> (success, object id) of its grasp episodes; exits unless it has some."""
+    from pushgrasp.evaluate.cli import policy_outcomes
 
-    path = Path(folder) / "episodes.csv"
-    if not path.is_file():
-        sys.exit(f"{path}: no such file (is {folder} an evaluate-in-sim output folder?)")
-    episodes = grasp_outcomes(folder, policy)
-    if not episodes:
-        sys.exit(f"{path}: no grasp episodes of policy {policy!r}")
-    return episodes
+    try:
+        return policy_outcomes(spec)
+    except ValueError as err:
+        sys.exit(str(err))
 
 
 def paired(first: str, second: str) -> tuple[list[int], list[int], list[str]]:

@@ -237,6 +237,21 @@ def grasp_outcomes(out: Path | str, policy: str) -> dict[int, tuple[int, str]]:
                 if r["task"] == "grasp" and r["policy"] == policy}
 
 
+def policy_outcomes(spec: str) -> dict[int, tuple[int, str]]:
+    """``RUN:POLICY`` (an evaluation's output folder and a policy named in it) -> its grasp
+    episodes, as ``grasp_outcomes``; ValueError naming what is wrong when there are none."""
+    folder, _, policy = spec.rpartition(":")
+    if not folder:
+        raise ValueError(f"{spec}: expected RUN_FOLDER:POLICY, e.g. eval:model")
+    path = Path(folder) / "episodes.csv"
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file (is {folder} an evaluate-in-sim output folder?)")
+    episodes = grasp_outcomes(folder, policy)
+    if not episodes:
+        raise ValueError(f"{path}: no grasp episodes of policy {policy!r}")
+    return episodes
+
+
 def run(cfg: EvalConfig) -> dict:
     """Evaluate ``cfg.checkpoint`` on every task asked; writes the outputs, returns the results."""
     from tqdm import tqdm

@@ -68,6 +68,11 @@ def grasp_logits(net, patches: np.ndarray, device, symmetries: bool = False) -> 
     return np.mean([o[:, m] for o, m in zip(out, moved, strict=True)], axis=0)
 
 
+def success_probability(logit: float) -> float:
+    """The predicted success of a grasp logit."""
+    return float(1 / (1 + np.exp(-logit)))
+
+
 def mean_success_logit(logits: np.ndarray) -> np.ndarray:
     """(M, ...) logits of M models -> (...) the logit of their mean predicted success, computed
     in log space (a mean of probabilities near 1 would round to 1 and tie)."""
@@ -125,14 +130,14 @@ class GraspChooser:
         cands = np.array([xy for xy, _ in samples_on_mask(obs, rng, self.candidates)])
         if self.veto:  # after the draws, so a vetoed grasp gives way to the model's own choice
             centroid = centroid_grasp(obs)
-            p = float(1 / (1 + np.exp(-self.scores(obs, centroid.xy[None])[0, centroid.angle_index])))
+            p = success_probability(self.scores(obs, centroid.xy[None])[0, centroid.angle_index])
             if p >= self.veto:
                 return GraspAction(centroid.xy, centroid.angle_index, p)
         if self.axes:  # after the draws, so the sampled points are the same with and without
             cands = np.vstack([cands, axis_points(obs)])
         scores = self.scores(obs, cands)
         k, a = np.unravel_index(int(np.argmax(scores)), scores.shape)
-        return GraspAction(cands[k], int(a), float(1 / (1 + np.exp(-scores[k, a]))))
+        return GraspAction(cands[k], int(a), success_probability(scores[k, a]))
 
 
 def grasp_model(net=None, checkpoint: str | None = None, device="cpu", candidates: int = CANDIDATES,
