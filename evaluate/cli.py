@@ -23,6 +23,7 @@ import numpy as np
 from pushgrasp import headless
 from pushgrasp.backends import connection, run_jobs
 from pushgrasp.config import build, parser
+from pushgrasp.dataset import schema as S
 from pushgrasp.evaluate.report import format_table
 
 log = logging.getLogger(__name__)
@@ -68,6 +69,9 @@ class EvalConfig:
     veto: float = 0.0
     """Grasp where the heuristic does unless the model predicts that grasp succeeds less often
     than this (then the model's best candidate); 0: off, the model's best always. Grasp episodes only."""
+    near_axis: int | None = None
+    """Let the model choose only among the angles within this many steps (10 degrees each) of
+    the heuristic's, across the silhouette's short axis; its points as without it. Grasp episodes only."""
     workers: int = 1
     """Processes the episodes are spread over (one torch thread each when more than 1); with
     --backend ray and no --address, the CPUs of the local Ray instance. Does not change the results."""
@@ -91,6 +95,10 @@ class EvalConfig:
             raise ValueError(f"--threads must be >= 0 (0 = torch's default), got {self.threads}")
         if not 0.0 <= self.veto < 1.0:
             raise ValueError(f"--veto is a predicted success in [0, 1), got {self.veto}")
+        half = S.N_ANGLES // 2  # the farthest an angle can be from another, in steps
+        if self.near_axis is not None and not 0 <= self.near_axis < half:
+            raise ValueError(f"--near-axis is a number of angle steps ({S.ANGLE_STEP_DEG:g} degrees each) in "
+                             f"[0, {half}) ({half} or more is every angle: leave it out), got {self.near_axis}")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
         from pushgrasp.backends import check
@@ -112,7 +120,7 @@ def _policies(cfg: EvalConfig, net, norm: dict, device, task: str) -> dict:
     if task == "grasp":
         chosen = {"candidates": cfg.candidates} if cfg.candidates is not None else {}
         model = make("grasp", "model", net=net, device=device, symmetries=cfg.symmetries, axes=cfg.axes,
-                     ensemble=_ensemble(cfg), veto=cfg.veto, **chosen)
+                     ensemble=_ensemble(cfg), veto=cfg.veto, near_axis=cfg.near_axis, **chosen)
         return {"model": model, **{b: make("grasp", b) for b in cfg.baselines}}
     return {"model": make("push", "model", net=net, norm=norm, device=device),
             "no push": make("push", "no push"), "random": make("push", "random")}
@@ -186,6 +194,9 @@ def _evaluate(cfg: EvalConfig, task: str, norm: dict, out: Path, bar) -> tuple[d
     return result, rows
 
 
+_LATER = {"ensemble": (), "veto": 0.0, "near_axis": None}  # options added later, and their "off"
+
+
 def _key(cfg: EvalConfig) -> str:
     """What decides an evaluation's episodes: its configuration (but the output folder, the
     images drawn, where it is computed and how many episodes: a killed evaluation run again
@@ -196,7 +207,7 @@ def _key(cfg: EvalConfig) -> str:
 
     fields = {k: v for k, v in dataclasses.asdict(cfg).items()
               if k not in ("out", "episodes", "rollout_images", "workers", "threads", "backend", "address")
-              and not (k in ("ensemble", "veto") and not v)}  # as before these existed: unfinished runs resume
+              and not (k in _LATER and v == _LATER[k])}  # as before these existed: unfinished runs resume
     h = hashlib.sha256(json.dumps(fields, sort_keys=True, default=str).encode())
     for path in (cfg.checkpoint, *cfg.ensemble):
         h.update(checkpoint_path(path).read_bytes())
@@ -267,8 +278,9 @@ def run(cfg: EvalConfig) -> dict:
         if "grasp" not in tasks:
             raise ValueError("--ensemble scores grasps: it needs --task grasp or all, with a grasp head")
         _ensemble(cfg)  # each one there and with a grasp head, before any episode
-    if cfg.veto and "grasp" not in tasks:
-        raise ValueError("--veto chooses grasps: it needs --task grasp or all, with a grasp head")
+    for name, on in (("--veto", bool(cfg.veto)), ("--near-axis", cfg.near_axis is not None)):
+        if on and "grasp" not in tasks:
+            raise ValueError(f"{name} chooses grasps: it needs --task grasp or all, with a grasp head")
     out = Path(cfg.out) if cfg.out else (Path(cfg.checkpoint) if Path(cfg.checkpoint).is_dir()
                                          else Path(cfg.checkpoint).parent) / "eval"
     out.mkdir(parents=True, exist_ok=True)

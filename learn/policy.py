@@ -22,6 +22,10 @@ than ``veto``; then it takes its own best candidate, the same one it takes witho
 network only vetoes the heuristic's grasp, so each episode is the heuristic's or the
 network's own.
 
+With ``near_axis`` (K angle steps) the network chooses only among the angles within K steps
+(K x 10 degrees) of the heuristic's, across the silhouette's short axis; its points are drawn
+and scored as without it.
+
 With ``symmetries`` the score of each (patch, angle) is the mean logit over the eight
 quarter turns and mirror images of the patch, each read at the angle that the transform
 maps the grasp to (``learn.augment``). A top-down grasp's outcome does not change when the
@@ -107,14 +111,17 @@ class GraspChooser:
     """Policy (observation, rng) -> the GraspAction with the highest predicted success."""
 
     def __init__(self, net, device="cpu", candidates: int = CANDIDATES, symmetries: bool = False,
-                 axes: bool = False, ensemble: tuple = (), veto: float = 0.0):
+                 axes: bool = False, ensemble: tuple = (), veto: float = 0.0, near_axis: int | None = None):
         if not 0.0 <= veto < 1.0:
             raise ValueError(f"veto is a predicted success in [0, 1), got {veto}")
+        if near_axis is not None and not 0 <= near_axis < S.N_ANGLES // 2:
+            raise ValueError(f"near_axis is a number of angle steps in [0, {S.N_ANGLES // 2}) "
+                             f"({S.N_ANGLES // 2} or more is every angle: leave it out), got {near_axis}")
         for n in (net, *ensemble):
             if "grasp" not in n.tasks:
                 raise ValueError(f"the checkpoint has no grasp head (it has {', '.join(n.tasks)})")
         self.net, self.device, self.candidates, self.symmetries = net, device, candidates, symmetries
-        self.axes, self.ensemble, self.veto = axes, tuple(ensemble), veto
+        self.axes, self.ensemble, self.veto, self.near_axis = axes, tuple(ensemble), veto, near_axis
 
     def scores(self, obs: Observation, points: np.ndarray) -> np.ndarray:
         """(K, 18) grasp logits of the K table ``points``: the network's, or with an ensemble
@@ -136,18 +143,22 @@ class GraspChooser:
         if self.axes:  # after the draws, so the sampled points are the same with and without
             cands = np.vstack([cands, axis_points(obs)])
         scores = self.scores(obs, cands)
+        if self.near_axis is not None:
+            turn = np.abs(np.arange(S.N_ANGLES) - centroid_grasp(obs).angle_index)
+            scores = np.where(np.minimum(turn, S.N_ANGLES - turn) <= self.near_axis, scores, -np.inf)
         k, a = np.unravel_index(int(np.argmax(scores)), scores.shape)
         return GraspAction(cands[k], int(a), success_probability(scores[k, a]))
 
 
 def grasp_model(net=None, checkpoint: str | None = None, device="cpu", candidates: int = CANDIDATES,
                 symmetries: bool = False, axes: bool = False, threads: int = 0,
-                ensemble: tuple = (), veto: float = 0.0) -> GraspChooser:
+                ensemble: tuple = (), veto: float = 0.0, near_axis: int | None = None) -> GraspChooser:
     """The registry's grasp "model" policy, from a network or a train-mtl run (or its
     checkpoint file); ``threads`` > 0 sets torch's CPU threads first. ``ensemble``: more models
     whose predicted success is averaged with its own, networks beside ``net`` or runs and
     checkpoint files beside ``checkpoint``. ``veto``: grasp as the heuristic does unless the
-    models predict its grasp succeeds less often than that. Its ``fingerprint`` is the first 24
+    models predict its grasp succeeds less often than that. ``near_axis``: choose only among
+    the angles within that many steps of the heuristic's. Its ``fingerprint`` is the first 24
     hex digits of the SHA-256 of the checkpoint's bytes (of every checkpoint's in turn, with an
     ensemble; None for networks given directly)."""
     fingerprint = None
@@ -165,7 +176,7 @@ def grasp_model(net=None, checkpoint: str | None = None, device="cpu", candidate
             h.update(checkpoint_path(path).read_bytes())
         net, ensemble = load(checkpoint)[0], tuple(load(path)[0] for path in ensemble)
         fingerprint = h.hexdigest()[:24]
-    chooser = GraspChooser(net, device, candidates, symmetries, axes, ensemble, veto)
+    chooser = GraspChooser(net, device, candidates, symmetries, axes, ensemble, veto, near_axis)
     chooser.fingerprint = fingerprint
     return chooser
 

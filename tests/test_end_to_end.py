@@ -123,6 +123,23 @@ def test_a_veto_evaluation_grasps_as_the_heuristic_or_as_the_model_alone(run_dir
     assert "--veto" in capsys.readouterr().err and not (tmp_path / "bad").exists()
 
 
+def test_a_near_axis_evaluation_grasps_at_the_heuristics_angle(run_dir, tmp_path, capsys):
+    """With --near-axis 0 every grasp the model chooses closes across the short axis, as the
+    heuristic's does in the same episode, wherever its point."""
+    from pushgrasp.evaluate.cli import _key
+
+    cfg = dict(checkpoint=str(run_dir), task="grasp", episodes=4, baselines=("heuristic",), rollout_images=0)
+    evaluate_run(EvalConfig(**cfg, near_axis=0, out=str(tmp_path / "near")))
+    with open(tmp_path / "near" / "episodes.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    angle = {(r["episode"], r["policy"]): r["angle_index"] for r in rows}
+    assert len(angle) == 8 and all(angle[e, "model"] == angle[e, "heuristic"] for e, _ in angle)
+    assert _key(EvalConfig(**cfg)) != _key(EvalConfig(**cfg, near_axis=0)) != _key(EvalConfig(**cfg, near_axis=1))
+    assert evaluate(["--checkpoint", str(run_dir), "--task", "grasp", "--episodes", "1", "--near-axis", "9",
+                     "--out", str(tmp_path / "bad")]) == 2
+    assert "--near-axis" in capsys.readouterr().err and not (tmp_path / "bad").exists()
+
+
 def test_the_grasp_ceiling_tries_the_lost_scenes_and_a_grasp_it_found_holds_again(run_dir, tmp_path):
     """benchmarks/grasp_ceiling.py: every episode the first policy lost is tried on its own
     scene; a grasp it reports as held holds when run again on that scene; the ceiling is at

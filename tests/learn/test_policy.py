@@ -143,3 +143,36 @@ def test_a_veto_keeps_the_heuristics_grasp_unless_the_model_scores_it_below(net,
 def test_a_veto_is_a_probability_below_one(net, veto):
     with pytest.raises(ValueError, match="veto"):
         GraspChooser(net, veto=veto)
+
+
+def _turn(a: int, b: int) -> int:
+    """Steps between two grasp angles (a grasp at 0 and at 180 degrees is one grasp)."""
+    d = abs(a - b) % 18
+    return min(d, 18 - d)
+
+
+def test_near_axis_chooses_the_best_of_the_angles_near_the_heuristics(net, textured):
+    from pushgrasp.episodes.policies import centroid_grasp
+
+    axis = centroid_grasp(textured).angle_index
+    own = GraspChooser(net, candidates=8)(textured, np.random.default_rng(5))
+    assert _turn(own.angle_index, axis) > 1  # the model alone turns away from the short axis here
+    drawn = np.random.default_rng(5)
+    near = GraspChooser(net, candidates=8, near_axis=1)(textured, drawn)
+    assert _turn(near.angle_index, axis) <= 1
+    plain = np.random.default_rng(5)
+    cands = np.array([xy for xy, _ in policy.samples_on_mask(textured, plain, 8)])
+    assert drawn.random() == plain.random()  # the same draws as without it
+    scores = GraspChooser(net).scores(textured, cands)
+    allowed = [a for a in range(18) if _turn(a, axis) <= 1]
+    k, j = np.unravel_index(np.argmax(scores[:, allowed]), (len(cands), len(allowed)))
+    np.testing.assert_array_equal(near.xy, cands[k])  # the best of the allowed grasps, over every point
+    assert near.angle_index == allowed[j] and near.probability < own.probability
+    wide = GraspChooser(net, candidates=8, near_axis=_turn(own.angle_index, axis))(textured, np.random.default_rng(5))
+    assert (wide.angle_index, wide.probability) == (own.angle_index, own.probability)  # allowed: the same choice
+
+
+@pytest.mark.parametrize("near_axis", [-1, 9])
+def test_near_axis_is_a_step_count_below_half_a_turn(net, near_axis):
+    with pytest.raises(ValueError, match="near_axis"):
+        GraspChooser(net, near_axis=near_axis)
