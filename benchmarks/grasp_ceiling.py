@@ -19,6 +19,13 @@ with its Wilson interval and its 95% interval over objects; then, over the searc
 the share of random grasps that held (how rare a grasp that holds is where the first policy's
 failed) and the objects on which none did. A ceiling found this way is a lower bound: a grasp
 rarer than one in ``--until`` can be missed.
+
+With ``--repeat N`` the first policy's own grasp of each searched episode (its point and angle
+as the evaluation wrote them) is run again on the same scene: once as it was, which must give
+the evaluation's outcome, and N times with its point moved ``--jitter`` m (default 0.5 mm, a
+quarter of a patch pixel) in a seeded random direction. The share of moved repeats that held
+says whether an episode's outcome is the scene's (repeats agree with it) or the grasp's luck
+(they split), which no reading of the image can foresee.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ import sys
 import numpy as np
 
 SEARCH_SALT = 7919  # the tries draw from their own stream, apart from every policy's
+REPEAT_SALT = 7927  # and the repeats' directions from theirs
 
 _WORKER: dict = {}
 
@@ -96,6 +104,37 @@ def _search(i: int) -> dict:
     return row | _model_rows(scores, outcomes) | {"reasons": "; ".join(f"{k} {v}" for k, v in reasons.most_common())}
 
 
+def _repeat(job: tuple) -> dict:
+    """The first policy's grasp (point, angle) of episode i run again on its scene: unmoved,
+    then ``repeats`` times moved ``jitter`` m in seeded directions."""
+    from pushgrasp.episodes.policies import GraspAction
+    from pushgrasp.episodes.scene import Discard, observe
+    from pushgrasp.episodes.tasks import execute_grasp
+
+    i, xy, angle, repeats, jitter = job
+    eps = _WORKER["eps"]
+    rng = np.random.default_rng([eps.seed_of(i), REPEAT_SALT])
+    held = []
+    for k in range(repeats + 1):
+        turn = rng.uniform(0, 2 * np.pi) if k else 0.0
+        cell, scene = eps.get(i)
+        observe(cell, scene)  # the scene as the policy met it, the frame drawn as in the evaluation
+        moved = np.asarray(xy) + (jitter * np.array([np.cos(turn), np.sin(turn)]) if k else 0.0)
+        try:
+            held.append(bool(execute_grasp(cell, GraspAction(moved, angle)).success))
+        except Discard:
+            held.append(False)
+    return {"episode": i, "unmoved": int(held[0]), "moved_held": int(sum(held[1:]))}
+
+
+def _first_grasps(spec: str) -> dict[int, tuple[np.ndarray, int]]:
+    """Episode -> (point, angle index) of RUN:POLICY's grasps, as its episodes.csv holds them."""
+    folder, _, policy = spec.rpartition(":")
+    with open(f"{folder}/episodes.csv", newline="") as f:
+        return {int(r["episode"]): (np.array([float(r["x"]), float(r["y"])]), int(r["angle_index"]))
+                for r in csv.DictReader(f) if r["task"] == "grasp" and r["policy"] == policy}
+
+
 def _rate(name: str, wins: list[int], objects: list[str]) -> str:
     from pushgrasp.evaluate.stats import difference_by_object, wilson
 
@@ -127,12 +166,16 @@ def main() -> None:
                    help="a grasp model that scores every try (of the first --tries); repeat for more")
     p.add_argument("--also-won", type=int, default=0, metavar="N",
                    help="also try the first N episodes the first policy won, to compare the models' scores there")
+    p.add_argument("--repeat", type=int, default=0, metavar="N",
+                   help="also run the first policy's own grasp again on each searched episode, unmoved and N times moved")
+    p.add_argument("--jitter", type=float, default=0.0005, help="m each of --repeat's runs moves the grasp point")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--csv", default=None, help="write one row per searched episode here")
     a = p.parse_args()
     a.until = a.tries if a.until is None else a.until
-    if a.tries < 1 or a.episodes < 1 or a.until < a.tries or a.also_won < 0:
-        p.error("--tries and --episodes must be at least 1, --until at least --tries, --also-won at least 0")
+    if a.tries < 1 or a.episodes < 1 or a.until < a.tries or a.also_won < 0 or a.repeat < 0 or a.jitter < 0:
+        p.error("--tries and --episodes must be at least 1, --until at least --tries, --also-won, --repeat "
+                "and --jitter at least 0")
 
     won, objects = {}, {}
     for spec in a.runs:
@@ -186,6 +229,23 @@ def main() -> None:
             print(f"  {model}: its best-scored try held in {sum(best)} of {len(best)} "
                   f"({100 * np.mean(best):.1f}%; a random one of the tries, {100 * share.mean():.1f}%); "
                   f"within an episode, AUC of its score for held against not, {ranking}")
+    if a.repeat:
+        grasps = _first_grasps(a.runs[0])
+        again = {r["episode"]: r for r in run_jobs(
+            _repeat, [(i, *grasps[i], a.repeat, a.jitter) for i in jobs], min(a.workers, max(1, len(jobs))),
+            init=_prepare, initargs=(a.objects, a.split, a.seed, a.tries, a.until))}
+        same = sum(again[i]["unmoved"] == first[i][0] for i in jobs)
+        print(f"{a.runs[0]}'s own grasp run again: unmoved, the evaluation's outcome in {same} of {len(jobs)}")
+        for label, group in ((f"lost by {a.runs[0]}", lost), (f"won by {a.runs[0]}", contrast)):
+            if group:
+                share = np.array([again[i]["moved_held"] / a.repeat for i in group])
+                print(f"  {len(group)} episodes {label}: share of {a.repeat} runs moved {1000 * a.jitter:g} mm that held, "
+                      f"mean {share.mean():.3f}, median {np.median(share):.3f}, quartiles "
+                      f"{np.percentile(share, 25):.3f} / {np.percentile(share, 75):.3f}; none held in "
+                      f"{int((share == 0).sum())}, all in {int((share == 1).sum())}, at least half in "
+                      f"{int((share >= 0.5).sum())}")
+        for i in found:
+            found[i] |= {"unmoved": again[i]["unmoved"], "moved_held": again[i]["moved_held"]}
     late = sorted(r["first_held"] for r in found.values() if r["first_held"] and r["first_held"] > a.tries)
     if late:
         print(f"held only past {a.tries} tries: {len(late)} episodes, first at {', '.join(map(str, late))}")
@@ -194,7 +254,8 @@ def main() -> None:
         print(f"  no grasp held in {n} of the {names.count(obj)} episodes of {obj}")
     if a.csv:
         keys = ["episode", "object_id", "tries", "held", "held_in_tries", "first_held", "x", "y", "angle_index",
-                *[f"{m}_m{k}" for k in range(len(a.score)) for m in ("auc", "best_held")], "reasons"]
+                *[f"{m}_m{k}" for k in range(len(a.score)) for m in ("auc", "best_held")],
+                *(["unmoved", "moved_held"] if a.repeat else []), "reasons"]
         with open(a.csv, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=keys)
             w.writeheader()

@@ -194,6 +194,21 @@ def test_the_grasp_ceiling_tries_the_lost_scenes_and_a_grasp_it_found_holds_agai
     assert bad.returncode != 0 and "not episodes 0.." in bad.stderr
 
 
+    # --repeat: the first policy's own grasp run again reproduces the evaluation's outcome,
+    # on the episodes it lost and on those it won, and unmoved repeats repeat it
+    won = sorted(set(range(episodes)) - random_lost)[:2]
+    r = subprocess.run([*args[:-2], "--episodes", str(episodes), "--also-won", "2", "--repeat", "2", "--jitter", "0",
+                        "--csv", str(tmp_path / "r.csv")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    searched = len(random_lost) + len(won)
+    assert f"unmoved, the evaluation's outcome in {searched} of {searched}" in r.stdout
+    with open(tmp_path / "r.csv", newline="") as f:
+        again = {int(t["episode"]): t for t in csv.DictReader(f)}
+    assert set(again) == random_lost | set(won)
+    for i, t in again.items():
+        assert int(t["unmoved"]) == int(i in won) and int(t["moved_held"]) == 2 * int(t["unmoved"])
+
+
 def test_missing_head_is_named(data, tmp_path, capsys):
     train_run(TrainConfig(data=(str(data),), out=str(tmp_path / "g"), n_grasp=4, iters=1, batch=4))
     assert evaluate(["--checkpoint", str(tmp_path / "g"), "--task", "push", "--episodes", "1"]) == 2
