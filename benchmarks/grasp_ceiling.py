@@ -114,25 +114,26 @@ def _repeat(job: tuple) -> dict:
     i, xy, angle, repeats, jitter = job
     eps = _WORKER["eps"]
     rng = np.random.default_rng([eps.seed_of(i), REPEAT_SALT])
+    turns = rng.uniform(0, 2 * np.pi, repeats)
+    offsets = [np.zeros(2), *(jitter * np.array([np.cos(t), np.sin(t)]) for t in turns)]  # unmoved first
     held = []
-    for k in range(repeats + 1):
-        turn = rng.uniform(0, 2 * np.pi) if k else 0.0
+    for offset in offsets:
         cell, scene = eps.get(i)
         observe(cell, scene)  # the scene as the policy met it, the frame drawn as in the evaluation
-        moved = np.asarray(xy) + (jitter * np.array([np.cos(turn), np.sin(turn)]) if k else 0.0)
         try:
-            held.append(bool(execute_grasp(cell, GraspAction(moved, angle)).success))
+            held.append(bool(execute_grasp(cell, GraspAction(xy + offset, angle)).success))
         except Discard:
             held.append(False)
     return {"episode": i, "unmoved": int(held[0]), "moved_held": int(sum(held[1:]))}
 
 
 def _first_grasps(spec: str) -> dict[int, tuple[np.ndarray, int]]:
-    """Episode -> (point, angle index) of RUN:POLICY's grasps, as its episodes.csv holds them."""
+    """Episode -> (point, angle index) of RUN:POLICY's grasps, as its evaluation wrote them."""
+    from pushgrasp.evaluate.cli import grasp_rows
+
     folder, _, policy = spec.rpartition(":")
-    with open(f"{folder}/episodes.csv", newline="") as f:
-        return {int(r["episode"]): (np.array([float(r["x"]), float(r["y"])]), int(r["angle_index"]))
-                for r in csv.DictReader(f) if r["task"] == "grasp" and r["policy"] == policy}
+    return {i: (np.array([float(r["x"]), float(r["y"])]), int(r["angle_index"]))
+            for i, r in grasp_rows(folder, policy).items()}
 
 
 def _rate(name: str, wins: list[int], objects: list[str]) -> str:

@@ -240,12 +240,16 @@ def _write(out: Path, results: dict, rows: list[dict]) -> None:
         p.unlink()
 
 
-def grasp_outcomes(out: Path | str, policy: str) -> dict[int, tuple[int, str]]:
-    """Episode -> (success, object id) of ``policy``'s grasp episodes in the ``episodes.csv`` an
-    evaluation wrote to ``out`` (empty when it holds none of them)."""
+def grasp_rows(out: Path | str, policy: str) -> dict[int, dict]:
+    """Episode -> the row (``episodes.csv``'s columns, as text) of each of ``policy``'s grasp
+    episodes in the evaluation written to ``out`` (empty when it holds none of them)."""
     with open(Path(out) / "episodes.csv", newline="") as f:
-        return {int(r["episode"]): (int(r["success"]), r["object_id"]) for r in csv.DictReader(f)
-                if r["task"] == "grasp" and r["policy"] == policy}
+        return {int(r["episode"]): r for r in csv.DictReader(f) if r["task"] == "grasp" and r["policy"] == policy}
+
+
+def grasp_outcomes(out: Path | str, policy: str) -> dict[int, tuple[int, str]]:
+    """Episode -> (success, object id) of ``policy``'s grasp episodes, as ``grasp_rows``."""
+    return {i: (int(r["success"]), r["object_id"]) for i, r in grasp_rows(out, policy).items()}
 
 
 def policy_outcomes(spec: str) -> dict[int, tuple[int, str]]:
