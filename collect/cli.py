@@ -84,6 +84,11 @@ class CollectConfig:
     """Grasp only: how long each phase of a grasp runs: long (every grasp the whole lift and
     hold, as every dataset so far) or short (fewer physics steps; see docs/benchmarks.md for
     how often its labels differ from long's)."""
+    policy: str = "random"
+    """Grasp only: the registered grasp policy that draws each grasp (pushgrasp.episodes.policies):
+    random (a point of the object and one of 18 angles, every dataset so far), near-heuristic (the
+    centroid grasp across the short axis, its point moved about 1 cm and its angle up to 2 steps)
+    or heuristic. For a trained model's choice, --model."""
     model: str | None = None
     """Grasp only: a train-mtl run (or checkpoint) whose grasp head picks each grasp, the best of
     its candidate points x 18 angles, instead of a random one. A second stage of data, in
@@ -122,6 +127,16 @@ class CollectConfig:
             raise ValueError(f"--schedule times grasps; it does not apply to --task {self.task}")
         if self.model is not None and self.task != "grasp":
             raise ValueError(f"--model chooses grasps; it does not apply to --task {self.task}")
+        if self.policy != "random":
+            from pushgrasp.episodes.policies import names
+
+            drawn = [n for n in names("grasp") if n != "model"]
+            if self.task != "grasp":
+                raise ValueError(f"--policy draws grasps; it does not apply to --task {self.task}")
+            if self.policy == "model" or self.model is not None:
+                raise ValueError("--model chooses each grasp by the model's weights; give it without --policy")
+            if self.policy not in drawn:
+                raise ValueError(f"--policy must be one of {', '.join(drawn)}, got {self.policy!r}")
         if self.backend == "warp":
             from pushgrasp.envs.batched import RENDERERS, check_warp
 
@@ -162,7 +177,7 @@ class CollectConfig:
 
         d["format_version"] = FORMAT_VERSION  # shards of another version are never resumed into
         for key, first in (("schedule", "long"), ("modality", "rgb"), ("appearance", "fixed"),
-                           ("render", "cpu")):  # recorded only when not what every
+                           ("render", "cpu"), ("policy", "random")):  # recorded only when not what every
             if d[key] == first:  # earlier dataset was made with, so that their folders still resume
                 d.pop(key)
         if self.model is not None:  # the weights decide the data, wherever the file lies
@@ -176,7 +191,7 @@ _WORKER: dict = {}
 
 def _init_worker(objects_root: str | None, split: str, task: str, model: str | None = None,
                  schedule: str = "long", modality: str = "rgb", keep_workcells: int | None = None,
-                 processes: int | None = None) -> None:
+                 processes: int | None = None, policy: str = "random") -> None:
     """A worker's set-up. ``processes``: how many workers share this machine (None: one per core,
     as a Ray node runs them), for the default bound on workcells."""
     from pushgrasp.assets.index import load_objects
@@ -188,20 +203,20 @@ def _init_worker(objects_root: str | None, split: str, task: str, model: str | N
     _WORKER["cells"] = WorkcellCache(keep_workcells or workcell_bound(len(_WORKER["objects"]),
                                                                       processes or os.cpu_count() or 1))
     _WORKER["identity"] = Workcell(None).identity()  # the scene without an object: the same for every shard
-    _WORKER["policy"] = _policy(task, model)
+    _WORKER["policy"] = _policy(task, policy, model)
     from pushgrasp.envs.primitives import SCHEDULES
 
     _WORKER["episode_args"] = {"heights": modality == "rgbd"} | (
         {"schedule": SCHEDULES[schedule]} if task == "grasp" else {})
 
 
-def _policy(task: str, model: str | None):
-    """The policy that chooses each episode's action: the registry's random one, or (grasp,
-    ``--model``) the trained model's choice."""
+def _policy(task: str, policy: str, model: str | None):
+    """The policy that chooses each episode's action: the registry's ``policy`` (random unless
+    --policy), or (grasp, ``--model``) the trained model's choice."""
     from pushgrasp.episodes.policies import make
 
     if model is None:
-        return make(task, "random")
+        return make(task, policy)
     return make(task, "model", checkpoint=model, threads=1)  # threads: one process per core already
 
 
@@ -284,7 +299,7 @@ def _run_shards_in_worlds(cfg: CollectConfig, todo: list[int], out: str, fields:
     from pushgrasp.envs.workcell import WorkcellCache
     from pushgrasp.episodes.tasks import Discard
 
-    _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality)
+    _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality, policy=cfg.policy)
     worlds = BatchedWorkcells(_WORKER["objects"], cfg.worlds, cfg.device, render=cfg.render)
     cells = WorkcellCache(len(_WORKER["objects"]))  # every object's workcell kept: worlds' views share them
     episodes = [i for index in todo for i in range(index * cfg.shard_size,
@@ -518,7 +533,7 @@ def _collect(cfg: CollectConfig, out: Path, fields: dict) -> dict:
         shards = run_jobs(_run_shard, [(cfg, i, str(out), fields) for i in todo], workers, cfg.backend, cfg.address,
                           init=_init_worker,
                           initargs=(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality,
-                                    cfg.keep_workcells, workers if cfg.backend == "local" else None))
+                                    cfg.keep_workcells, workers if cfg.backend == "local" else None, cfg.policy))
     for r in shards:
         record(r)
     bar.close()

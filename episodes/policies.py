@@ -3,7 +3,7 @@
     >>> policy = make("grasp", "heuristic")
     >>> action = policy(obs, rng)                       # a GraspAction
     >>> names("grasp")
-    ['model', 'random', 'heuristic']
+    ['model', 'random', 'heuristic', 'near-heuristic']
 
 A policy is a callable ``(Observation, Generator) -> action``. Each registered name has a
 fixed random stream: in an evaluation, where every policy meets the same episode, policy
@@ -127,10 +127,36 @@ def heuristic_grasp() -> Callable[[Observation, np.random.Generator], GraspActio
     return policy
 
 
+NEAR_SPREAD = 0.01  # m: standard deviation of a near-heuristic grasp's point about the centroid
+NEAR_TURN = 2  # angle steps: a near-heuristic grasp turns at most this far from the short axis
+NEAR_TRIES = 16  # points drawn before a near-heuristic grasp falls back to the centroid itself
+
+
+def near_heuristic_grasp(spread: float = NEAR_SPREAD, turn: int = NEAR_TURN
+                         ) -> Callable[[Observation, np.random.Generator], GraspAction]:
+    """The heuristic's grasp moved a little: its point by a Gaussian offset of ``spread`` m (redrawn
+    until it lies on the object's image region, up to NEAR_TRIES, else the centroid), its angle by
+    a uniform whole number of steps in [-turn, turn]. Data where the centroid grasp holds or fails."""
+    def policy(obs: Observation, rng: np.random.Generator) -> GraspAction:
+        centre = centroid_grasp(obs)
+        mask = obs.mask
+        xy, uv = centre.xy, None
+        for _ in range(NEAR_TRIES):
+            p = centre.xy + rng.normal(0.0, spread, 2)
+            u, v = obs.camera.table_to_pixel(p[None])[0]
+            if 0 <= v < mask.shape[0] and 0 <= u < mask.shape[1] and mask[int(v), int(u)]:
+                xy, uv = p, np.array([u, v])
+                break
+        step = int(rng.integers(-turn, turn + 1))
+        return GraspAction(xy, (centre.angle_index + step) % S.N_ANGLES, pixel=uv)
+    return policy
+
+
 register("grasp", "model", "pushgrasp.learn.policy:grasp_model", 0,
          "a trained grasp head's best of its candidate points x 18 angles (also the staged chooser of collect --model)")
 register("grasp", "random", random_grasp, 1, random_grasp.__doc__)
 register("grasp", "heuristic", heuristic_grasp, 2, heuristic_grasp.__doc__)
+register("grasp", "near-heuristic", near_heuristic_grasp, 3, near_heuristic_grasp.__doc__)
 
 
 # ---------------------------------------------------------------- push

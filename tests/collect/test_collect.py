@@ -336,6 +336,31 @@ def test_the_short_grasp_schedule_takes_fewer_steps_and_is_recorded(tmp_path):
         CollectConfig(task="push", n=2, schedule="short")
 
 
+def test_near_heuristic_grasps_meet_the_random_scenes_and_are_recorded(tmp_path):
+    """--policy draws only the grasp: the same scenes as random grasps, other grasps, recorded in
+    the config, so a folder of one is never resumed into with the other."""
+    random = _collect(tmp_path / "random", "grasp", n=6)
+    near = _collect(tmp_path / "near", "grasp", n=6, policy="near-heuristic")
+    assert "policy" not in random["config"] and near["config"]["policy"] == "near-heuristic"
+    a, b = (load_task([tmp_path / d], "grasp", "train") for d in ("random", "near"))
+    for key in (S.OBJECT_ID, S.EPISODE_SEED, S.OBJECT_POSE):
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert not np.array_equal(a[S.GRASP_XY], b[S.GRASP_XY])
+    with pytest.raises(ValueError, match="another config"):
+        _collect(tmp_path / "random", "grasp", n=6, policy="near-heuristic")
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"task": "push", "policy": "near-heuristic"}, "does not apply to --task push"),
+    ({"task": "grasp", "policy": "best"}, "--policy must be one of random, heuristic, near-heuristic"),
+    ({"task": "grasp", "policy": "model"}, "give it without --policy"),
+    ({"task": "grasp", "policy": "heuristic", "model": "run"}, "give it without --policy"),
+])
+def test_bad_policies_are_refused(kw, message):
+    with pytest.raises(ValueError, match=message):
+        CollectConfig(n=2, **kw)
+
+
 @pytest.mark.parametrize("task", S.TASKS)
 def test_random_appearance_changes_the_images_and_nothing_else(tmp_path, task):
     """--appearance random draws its looks from a stream of their own: the same episodes, every

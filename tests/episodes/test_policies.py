@@ -43,3 +43,36 @@ def test_heuristic_grasps_a_box_at_its_centre_across_its_short_side(box):
     short_side = np.degrees(yaw_of(pose[3:])) % 180  # the box's 4 cm side lies along its local x
     diff = abs((action.angle_index * 10 - short_side + 90) % 180 - 90)
     assert diff < 8  # half of a 10 deg step, and the silhouette's pixels
+
+
+def test_near_heuristic_grasps_stay_on_the_object_near_the_centroid_grasp(box):
+    """Its points lie on the object's image region, spread about the centroid by about NEAR_SPREAD;
+    its angles are the heuristic's turned by every whole step in [-NEAR_TURN, NEAR_TURN] and no more;
+    the same generator gives the same grasps."""
+    from pushgrasp.envs.workcell import Workcell
+    from pushgrasp.episodes.scene import observe
+
+    obs = observe(Workcell(box), np.random.default_rng(0))
+    centre = P.centroid_grasp(obs)
+    policy = P.make("grasp", "near-heuristic")
+    rng = np.random.default_rng(1)
+    grasps = [policy(obs, rng) for _ in range(400)]
+    again = np.random.default_rng(1)
+    assert all(np.array_equal(g.xy, policy(obs, again).xy) for g in grasps[:20])
+    uv = np.array([g.pixel for g in grasps])
+    assert obs.mask[uv[:, 1].astype(int), uv[:, 0].astype(int)].all()
+    np.testing.assert_allclose(obs.camera.table_to_pixel(np.array([g.xy for g in grasps])), uv, atol=1e-6)
+    offsets = np.array([g.xy for g in grasps]) - centre.xy
+    assert 0.5 * P.NEAR_SPREAD < offsets.std() < 1.5 * P.NEAR_SPREAD
+    turns = {(g.angle_index - centre.angle_index + 9) % P.S.N_ANGLES - 9 for g in grasps}
+    assert turns == set(range(-P.NEAR_TURN, P.NEAR_TURN + 1))
+
+
+def test_near_heuristic_falls_back_to_the_centroid_when_no_draw_lands_on_the_object(box):
+    from pushgrasp.envs.workcell import Workcell
+    from pushgrasp.episodes.scene import observe
+
+    obs = observe(Workcell(box), np.random.default_rng(0))
+    far = P.make("grasp", "near-heuristic", spread=10.0)(obs, np.random.default_rng(2))
+    np.testing.assert_array_equal(far.xy, P.centroid_grasp(obs).xy)
+    assert far.pixel is None
