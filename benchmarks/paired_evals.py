@@ -114,7 +114,7 @@ def plot(results: list[tuple[str, dict]], path: str) -> None:
                                                       *(p["difference"] for p in r["pairs"]), 0.0)]
     left, right = min(ends), max(ends)
     span = max(right - left, 1.0)
-    fig, ax = plt.subplots(figsize=(8.0, 0.9 + 0.55 * len(results)))
+    fig, ax = plt.subplots(figsize=(9.0, 1.1 + 0.55 * len(results)))
     for row, (_, r) in enumerate(results):
         y = len(results) - 1 - row
         lo, hi = r["pooled"]["ci95_by_object"]
@@ -128,7 +128,7 @@ def plot(results: list[tuple[str, dict]], path: str) -> None:
                 fontsize=8)
     ax.axvline(0, color="black", lw=0.8)
     ax.set_yticks(range(len(results)), [name or "pooled" for name, _ in reversed(results)])
-    ax.set_xlabel("lead in points of success, 95% interval over objects (ticks: each pair's lead)")
+    ax.set_xlabel("lead in points of success\n(bar: 95% interval over objects; ticks: each pair's lead)")
     ax.set_ylim(-0.6, len(results) - 0.3)
     ax.set_xlim(left - 0.05 * span, right + 0.35 * span)  # room for the figures on the right
     fig.tight_layout()
