@@ -132,6 +132,7 @@ def plot_objects(rows: list[dict], path: Path) -> None:
 def format_table(results: dict) -> str:
     lines = []
     for task, res in results.items():
+        w = max([12, *map(len, res)])  # the policies' column, as wide as the longest name
         for policy, r in res.items():
             if task == "grasp":
                 paired = r.get("paired_with_model")
@@ -139,13 +140,13 @@ def format_table(results: dict) -> str:
                       f"(McNemar p={paired['p_value']:.3g}); model - it {paired['difference']:+.1%}, "
                       f"95% CI over {paired['objects']} objects [{paired['ci95_by_object'][0]:+.1%}, "
                       f"{paired['ci95_by_object'][1]:+.1%}]") if paired else ""
-                lines.append(f"grasp  {policy:12s} success {r['success_rate']:6.1%}  "
+                lines.append(f"grasp  {policy:{w}s} success {r['success_rate']:6.1%}  "
                              f"95% CI [{r['ci95'][0]:.1%}, {r['ci95'][1]:.1%}]  n={r['trials']}{vs}")
             elif task == "push":
                 e = r["position_error_cm"]
-                lines.append(f"push   {policy:12s} goal error {e['mean']:5.2f} cm  95% CI [{e['ci95'][0]:.2f}, "
+                lines.append(f"push   {policy:{w}s} goal error {e['mean']:5.2f} cm  95% CI [{e['ci95'][0]:.2f}, "
                              f"{e['ci95'][1]:.2f}]  yaw {r['orientation_error_deg']['mean']:5.1f} deg  n={r['trials']}")
             else:
                 extra = f"  corr(slope) {r['correlation_slope']:.2f}" if "correlation_slope" in r else ""
-                lines.append(f"poke   {policy:12s} MSE (normalised) {r['mse_normalised']:.3f}{extra}  n={r['trials']}")
+                lines.append(f"poke   {policy:{w}s} MSE (normalised) {r['mse_normalised']:.3f}{extra}  n={r['trials']}")
     return "\n".join(lines)
