@@ -140,6 +140,42 @@ def test_a_near_axis_evaluation_grasps_at_the_heuristics_angle(run_dir, tmp_path
     assert "--near-axis" in capsys.readouterr().err and not (tmp_path / "bad").exists()
 
 
+def test_held_out_grasps_scores_the_rows_of_the_held_out_objects(data, run_dir):
+    """benchmarks/held_out_grasps.py: as many rows as --val-share holds out of the folder, the
+    share of them that held, and train-mtl's own figures on exactly those rows."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from pushgrasp.dataset import schema as S
+    from pushgrasp.dataset.reader import load_task
+    from pushgrasp.learn.checkpoint import load
+    from pushgrasp.learn.train import evaluate as figures
+    from pushgrasp.learn.train import held_out
+
+    share = 0.9
+    d = load_task([data], "grasp", "train", [S.PATCH, S.ANGLE_INDEX, S.SUCCESS, S.OBJECT_ID])
+    held = held_out(d[S.OBJECT_ID], share)
+    assert 0 < held.sum() < len(held), "the fixture's objects give no split to check"
+    net, norm = load(run_dir)
+    rows = {"images": d[S.PATCH][held], "angle": d[S.ANGLE_INDEX][held].astype(np.int64),
+            "success": d[S.SUCCESS][held].astype(np.float32)}
+    want = figures(net, {"grasp": rows}, norm, "cpu")
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "held_out_grasps.py"
+    r = subprocess.run([sys.executable, str(script), "--data", str(data), "--runs", str(run_dir),
+                        "--val-share", str(share)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    m = re.search(r": (\d+) grasps, ([\d.]+)% held; error ([\d.]+)", r.stdout)
+    assert m, r.stdout
+    assert int(m[1]) == held.sum()
+    assert float(m[2]) == pytest.approx(100 * rows["success"].mean(), abs=0.05)
+    assert float(m[3]) == pytest.approx(want["grasp_error"], abs=5e-4)
+    bad = subprocess.run([sys.executable, str(script), "--data", str(data), "--runs", str(run_dir),
+                          "--val-share", "1"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--val-share" in bad.stderr
+
+
 def test_the_grasp_ceiling_tries_the_lost_scenes_and_a_grasp_it_found_holds_again(run_dir, tmp_path):
     """benchmarks/grasp_ceiling.py: every episode the first policy lost is tried on its own
     scene; a grasp it reports as held holds when run again on that scene; the ceiling is at
