@@ -10,12 +10,14 @@ folder and run with the rows, the share that held, and ``train-mtl``'s own test 
 them (error at 0.5, AUC). A run folder means its final weights (``model.safetensors``); its
 ``model-grasp.safetensors`` holds the iteration its validation chose, the weights
 ``evaluate-in-sim`` runs when given that file. A run trained with that share on that folder
-chose that iteration on these rows, so its figures on them lean a little its way.
+chose that iteration on up to ``--val-max`` (1,000) of these rows, so its figures on them lean
+a little its way.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 
 
 def main() -> None:
@@ -30,11 +32,11 @@ def main() -> None:
 
     import torch
 
-    from pushgrasp.dataset import schema as S
     from pushgrasp.learn.checkpoint import load
-    from pushgrasp.learn.train import TrainConfig, _load, _rows, _targets, evaluate, held_out
+    from pushgrasp.learn.train import TrainConfig, evaluate, load_training_data
 
     torch.set_num_threads(1)
+    logging.getLogger("pushgrasp.learn.train").setLevel(logging.ERROR)  # its notes on test shards are train-mtl's
     nets = {}
     for run in args.runs:
         net, norm = load(run)
@@ -42,13 +44,14 @@ def main() -> None:
             p.error(f"{run} has no grasp head")
         nets[run] = (net, norm)
     for folder in args.data:
-        cfg = TrainConfig(data=(folder,), out="", n_grasp=1, modality=args.modality)
-        raw = _load(cfg, "grasp", "train")
-        rows = _rows(_targets("grasp", raw), held_out(raw[S.OBJECT_ID], args.val_share).nonzero()[0])
-        n = len(rows["success"])
-        if n == 0:
+        # train-mtl's own validation rows, every one of them (not its --val-max sample)
+        cfg = TrainConfig(data=(folder,), out="", n_grasp=1, modality=args.modality, val_share=args.val_share,
+                          val_max=2**62)
+        rows = load_training_data(cfg)[1].get("grasp")
+        if rows is None:
             print(f"{folder}: no object of its training split falls in the share {args.val_share}")
             continue
+        n = len(rows["success"])
         for run, (net, norm) in nets.items():
             m = evaluate(net, {"grasp": rows}, norm, "cpu")
             print(f"{folder}  {run}: {n} grasps, {rows['success'].mean():.1%} held; "
