@@ -1,7 +1,7 @@
 """Does grasp training leave the coin-flip plateau early, on every seed? Prints one row per size.
 
     $ .venv/bin/python benchmarks/plateau.py --data data --sizes 1000 5000 35000 --seeds 10 \\
-          --iters 2000 [--no-head-norm --lr 0.0002] [--warmup 200] [--arch small] [--augment]
+          --iters 2000 [--no-head-norm --lr 0.0002] [--warmup 200] [--arch small] [--augment] [--ema 0.99]
 
 Each run is ``train-mtl``'s own ``run`` on N training grasps (fold and seed = the run's
 index), stopped after the first 10% of an ``--iters`` schedule: warm-up and learning-rate
@@ -80,6 +80,8 @@ def main() -> None:
     p.add_argument("--optimizer", default=None, help="default: train-mtl's for the preset")
     p.add_argument("--head-norm", action=argparse.BooleanOptionalAction, default=None,
                    help="BatchNorm1d in the heads' hidden layers (default: the preset's recipe)")
+    p.add_argument("--ema", type=float, default=None,
+                   help="evaluate an average of the weights with this decay (train-mtl --ema)")
     p.add_argument("--augment", action="store_true",
                    help="train on the top-down view's eight exact symmetries (train-mtl --augment)")
     p.add_argument("--val-share", type=float, default=0.1,
@@ -91,7 +93,8 @@ def main() -> None:
     a = p.parse_args()
     patches = load_task(a.data, "grasp", "test", ["patch"])["patch"][:512]
     first = max(1, a.iters // 10)
-    extra = {k: v for k, v in (("lr", a.lr), ("warmup", a.warmup), ("optimizer", a.optimizer)) if v is not None}
+    extra = {k: v for k, v in (("lr", a.lr), ("warmup", a.warmup), ("optimizer", a.optimizer), ("ema", a.ema))
+             if v is not None}
     if a.head_norm is not None:
         extra["head_norm"] = a.head_norm
     if a.augment:

@@ -95,6 +95,12 @@ class TrainConfig:
     """CPU threads for torch; 0 = torch's default."""
     augment: bool = False
     """Train on the eight exact symmetries of the top-down view (learn/augment.py); not in the paper."""
+    ema: float = 0.0
+    """Evaluate, choose and save an exponential moving average of the weights and BatchNorm
+    statistics instead of the weights themselves, with this decay, ramped up as
+    min(ema, (1 + n) / (10 + n)) over the first n updates so the start's random weights fade
+    fast (not in the paper; docs/results.md, "Leaving the plateau"). Training itself is
+    unchanged. 0: off, the weights as trained."""
     head_norm: bool | None = None
     """BatchNorm1d after each hidden fc layer of the heads (not in the paper). Without it the
     heads' ReLUs die in the first optimiser steps and a run can stay at the coin-flip loss
@@ -143,6 +149,8 @@ class TrainConfig:
             raise ValueError(f"--optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}")
         if self.warmup < 0:
             raise ValueError(f"--warmup must be >= 0, got {self.warmup}")
+        if not 0 <= self.ema < 1:
+            raise ValueError(f"--ema must be in [0, 1), got {self.ema}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"--precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}")
         if self.device not in ("auto", "cpu", "cuda"):
@@ -397,6 +405,7 @@ def evaluate(net, test: dict, norm: dict, device) -> dict:
     from pushgrasp.learn.model import to_tensor
 
     out = {}
+    was_training = net.training
     net.eval()
     with torch.no_grad():
         if "grasp" in test:
@@ -434,7 +443,7 @@ def evaluate(net, test: dict, norm: dict, device) -> dict:
                 out["push_mse_m"] = float(err.mean())
             else:
                 out["poke_mse_slope"], out["poke_mse_intercept"] = float(err[:, 0].mean()), float(err[:, 1].mean())
-    net.train()
+    net.train(was_training)
     return out
 
 
@@ -481,6 +490,40 @@ def optimiser(cfg: TrainConfig, net):
         return ramp * 0.1 ** (i // cfg.lr_step)
 
     return opt, torch.optim.lr_scheduler.LambdaLR(opt, lr_factor)
+
+
+class WeightAverage:
+    """An exponential moving average of a net's weights and BatchNorm statistics (``--ema``):
+    a copy of the net, moved after each optimiser step a share 1 - d of the way to the net,
+    d = min(decay, (1 + n) / (10 + n)) at the n-th update, so the first updates mostly copy
+    and the random start is soon forgotten. Counters (BatchNorm's batch count) are copied."""
+
+    def __init__(self, net, decay: float):
+        import copy
+
+        self.net = copy.deepcopy(net).eval()
+        for p in self.net.parameters():
+            p.requires_grad_(False)
+        self.decay, self.updates = decay, 0
+
+    def update(self, net) -> None:
+        import torch
+
+        self.updates += 1
+        keep = min(self.decay, (1 + self.updates) / (10 + self.updates))
+        with torch.no_grad():
+            for mine, theirs in zip(self.net.state_dict().values(), net.state_dict().values(), strict=True):
+                if mine.is_floating_point():
+                    mine.lerp_(theirs, 1 - keep)
+                else:
+                    mine.copy_(theirs)
+
+    def state_dict(self) -> dict:
+        return {"net": self.net.state_dict(), "updates": self.updates}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.net.load_state_dict(state["net"])
+        self.updates = state["updates"]
 
 
 def resolved_precision(precision: str, device) -> str:
@@ -583,17 +626,19 @@ class _Log:
 NOT_RESULT_FIELDS = ("out", "threads", "device", "overwrite", "compile")  # what a run's result does not depend on
 # Fields added after runs of record were made, with the value those runs had: a run at that
 # value is the run it was before, so its folder resumes and its sweep key does not change.
-ADDED_FIELDS = {"modality": "rgb", "precision": "auto"}
+ADDED_FIELDS = {"modality": "rgb", "precision": "auto", "ema": 0.0}
 STATE = "state.pt"  # the full training state at the last evaluation, while a run is unfinished
 RUN_OUTPUTS = ("config.json", "metrics.csv", "metrics.json", "model*.safetensors", "tensorboard", STATE)
 
 
-def _save_state(out: Path, it: int, net, opt, sched, rng, progress: dict) -> None:
-    """Everything the next iterations depend on, written atomically: weights, optimiser and
-    schedule, the data order's and dropout's random states, the validation choices so far."""
+def _save_state(out: Path, it: int, net, opt, sched, rng, progress: dict, avg: WeightAverage | None) -> None:
+    """Everything the next iterations depend on, written atomically: weights (and their
+    average), optimiser and schedule, the data order's and dropout's random states, the
+    validation choices so far."""
     import torch
 
     state = {"iteration": it, "net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
+             **({"avg": avg.state_dict()} if avg else {}),
              "rng": json.dumps(rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
              "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
              "progress": json.dumps(progress)}
@@ -602,12 +647,14 @@ def _save_state(out: Path, it: int, net, opt, sched, rng, progress: dict) -> Non
     os.replace(tmp, out / STATE)
 
 
-def _load_state(out: Path, net, opt, sched, rng) -> tuple[int, dict]:
+def _load_state(out: Path, net, opt, sched, rng, avg: WeightAverage | None) -> tuple[int, dict]:
     """Restore a run from RUN/state.pt; returns (the iteration it was saved at, progress)."""
     import torch
 
     state = torch.load(out / STATE, weights_only=True)
     net.load_state_dict(state["net"])
+    if avg:
+        avg.load_state_dict(state["avg"])
     opt.load_state_dict(state["opt"])
     sched.load_state_dict(state["sched"])
     rng.bit_generator.state = json.loads(state["rng"])
@@ -682,14 +729,14 @@ def machine(device) -> dict:
     return info
 
 
-def _start(cfg: TrainConfig, ranks, device, net, opt, sched, rng, precision: str) -> tuple:
+def _start(cfg: TrainConfig, ranks, device, net, opt, sched, rng, precision: str, avg) -> tuple:
     """Rank 0 prepares the run folder; every rank learns whether to resume, and from what."""
     out, resume = _prepare_run_folder(cfg) if ranks.main else (Path(cfg.out), False)
     if ranks.main:
         record = dataclasses.asdict(cfg) | machine(device) | {"resolved_precision": precision}
         (out / "config.json").write_text(json.dumps(record, indent=1))
     resume = ranks.broadcast(resume)
-    done, progress = _load_state(out, net, opt, sched, rng) if resume else (0, {})
+    done, progress = _load_state(out, net, opt, sched, rng, avg) if resume else (0, {})
     return out, done, progress
 
 
@@ -720,7 +767,9 @@ def run(cfg: TrainConfig) -> dict:
     if ranks.world > 1:
         distributed.global_batchnorm(net)
     opt, sched = optimiser(cfg, net)
-    out, done, progress = _start(cfg, ranks, device, net, opt, sched, rng, precision)
+    avg = WeightAverage(net, cfg.ema) if cfg.ema else None
+    shown = avg.net if avg else net  # the weights evaluated, chosen and saved
+    out, done, progress = _start(cfg, ranks, device, net, opt, sched, rng, precision, avg)
     loss_of = distributed.loss_module(net, device, ranks)
     if cfg.compile:
         loss_of = torch.compile(loss_of)
@@ -738,12 +787,14 @@ def run(cfg: TrainConfig) -> dict:
     try:
         for it in bar:
             row = train_step(cfg, loss_of, opt, sched, dev, stats, rng, ranks, it, autocast(device, precision))
+            if avg:
+                avg.update(net)
             if ranks.main and (it % cfg.eval_every == 0 or it == cfg.iters):
-                figures = _evaluation(cfg, out, net, norm, test, val, selected, it, device)
+                figures = _evaluation(cfg, out, shown, norm, test, val, selected, it, device)
                 row |= figures | {"seconds": time.perf_counter() - start}
                 log.write(row)
                 _save_state(out, it, net, opt, sched, rng, {"selected": selected, "figures": figures,
-                                                             "seconds": row["seconds"]})
+                                                             "seconds": row["seconds"]}, avg)
             bar.set_postfix({k: f"{v:.3f}" for k, v in row.items() if k.startswith("loss")}, refresh=False)
     finally:
         if log:
@@ -753,7 +804,7 @@ def run(cfg: TrainConfig) -> dict:
     if not ranks.main:
         return {}
     seconds = time.perf_counter() - start
-    checkpoint.save(out / checkpoint.CHECKPOINT, net, norm,
+    checkpoint.save(out / checkpoint.CHECKPOINT, shown, norm,
                     extra={"counts": cfg.counts, "iters": cfg.iters, "seconds": seconds})
     final = figures | ceiling | {"iterations": cfg.iters, "seconds": seconds, "selected": selected,
                                  **{f"{name}_counts": {t: len(next(iter(a.values()))) for t, a in split.items()}
