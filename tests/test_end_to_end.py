@@ -377,6 +377,53 @@ def test_precision_auto_is_fp32_on_a_cpu_and_bf16_autocast_trains_there_too(data
     assert resolved == {"auto": "fp32", "fp32": "fp32", "bf16": "bf16"}
 
 
+def test_ema_evaluates_an_average_of_the_weights_and_leaves_training_as_it_was(data, tmp_path):
+    """With --ema the losses of every iteration are those of the same run without it (training
+    is unchanged); the figures and the saved weights are the average's."""
+    from safetensors.numpy import load_file
+
+    args = ["--data", str(data), "--n-grasp", "6", "--n-push", "4", "--iters", "6", "--batch", "4",
+            "--eval-every", "2", "--threads", "1"]
+    assert train([*args, "--out", str(tmp_path / "plain")]) == 0
+    assert train([*args, "--ema", "0.9", "--out", str(tmp_path / "ema")]) == 0
+    plain, ema = ([r for r in csv.DictReader(open(tmp_path / d / "metrics.csv"))] for d in ("plain", "ema"))
+    for a, b in zip(plain, ema, strict=True):
+        assert [a[k] for k in ("loss", "loss_grasp", "loss_push")] == [b[k] for k in ("loss", "loss_grasp", "loss_push")]
+    assert [a["push_mse"] for a in plain] != [b["push_mse"] for b in ema]
+    w = {d: load_file(str(tmp_path / d / "model.safetensors")) for d in ("plain", "ema")}
+    assert any(not np.array_equal(w["plain"][k], w["ema"][k]) for k in w["plain"])
+    assert json.loads((tmp_path / "ema" / "config.json").read_text())["ema"] == 0.9
+
+
+def test_weight_average_follows_its_ramped_decay():
+    """The n-th update moves the average 1 - min(decay, (1 + n) / (10 + n)) of the way to the
+    net; counters are copied; the net itself is not touched."""
+    import torch
+
+    from pushgrasp.learn.train import WeightAverage
+
+    net = torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.BatchNorm1d(2))
+    start = net[0].weight.detach().clone()
+    avg = WeightAverage(net, 0.5)
+    expected = start.clone()
+    for n, value in enumerate((1.0, 3.0, -2.0), start=1):
+        with torch.no_grad():
+            net[0].weight.fill_(value)
+        net[1].num_batches_tracked.fill_(10 * n)
+        avg.update(net)
+        keep = min(0.5, (1 + n) / (10 + n))
+        expected = keep * expected + (1 - keep) * value
+        torch.testing.assert_close(avg.net[0].weight, expected)
+        assert int(avg.net[1].num_batches_tracked) == 10 * n
+    assert torch.equal(net[0].weight, torch.full((2, 2), -2.0))
+    assert not any(p.requires_grad for p in avg.net.parameters()) and not avg.net.training
+
+
+def test_bad_ema_is_an_error(data, tmp_path, capsys):
+    assert train(["--data", str(data), "--n-grasp", "4", "--ema", "1", "--out", str(tmp_path)]) == 2
+    assert "--ema" in capsys.readouterr().err
+
+
 def test_a_diverging_run_ends_in_an_error_line_and_leaves_no_model(data, tmp_path, capsys):
     assert train(["--data", str(data), "--n-grasp", "6", "--iters", "50", "--batch", "4", "--lr", "1e12",
                   "--optimizer", "adam", "--out", str(tmp_path)]) == 2
@@ -400,9 +447,10 @@ def test_a_broken_checkpoint_is_named(data, tmp_path, capsys, content):
     assert "not a train-mtl checkpoint" in capsys.readouterr().err
 
 
-def test_a_killed_run_resumes_to_the_same_weights(data, tmp_path):
-    """SIGKILL after a saved state, then the same command: the weights and the validation choices
-    equal those of a run never interrupted."""
+@pytest.mark.parametrize("average", [[], ["--ema", "0.9"]], ids=["weights", "ema"])
+def test_a_killed_run_resumes_to_the_same_weights(data, tmp_path, average):
+    """SIGKILL after a saved state, then the same command: the weights (or their average) and
+    the validation choices equal those of a run never interrupted."""
     import signal
     import subprocess
     import sys
@@ -411,7 +459,7 @@ def test_a_killed_run_resumes_to_the_same_weights(data, tmp_path):
     from safetensors.numpy import load_file
 
     args = ["--data", str(data), "--n-grasp", "4", "--n-push", "3", "--n-poke", "3", "--iters", "400",
-            "--batch", "4", "--eval-every", "5", "--val-share", "0.3", "--threads", "1"]
+            "--batch", "4", "--eval-every", "5", "--val-share", "0.3", "--threads", "1", *average]
     assert train([*args, "--out", str(tmp_path / "whole")]) == 0
     cut = tmp_path / "cut"
     proc = subprocess.Popen([sys.executable, "-m", "pushgrasp.learn.train", *args, "--out", str(cut)],
