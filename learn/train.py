@@ -729,7 +729,8 @@ def machine(device) -> dict:
     return info
 
 
-def _start(cfg: TrainConfig, ranks, device, net, opt, sched, rng, precision: str, avg) -> tuple:
+def _start(cfg: TrainConfig, ranks, device, net, opt, sched, rng, precision: str,
+           avg: WeightAverage | None) -> tuple:
     """Rank 0 prepares the run folder; every rank learns whether to resume, and from what."""
     out, resume = _prepare_run_folder(cfg) if ranks.main else (Path(cfg.out), False)
     if ranks.main:
