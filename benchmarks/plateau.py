@@ -1,7 +1,7 @@
 """Does grasp training leave the coin-flip plateau early, on every seed? Prints one row per size.
 
     $ .venv/bin/python benchmarks/plateau.py --data data --sizes 1000 5000 35000 --seeds 10 \\
-          --iters 2000 [--no-head-norm --lr 0.0002] [--warmup 200] [--arch small] [--augment] [--ema 0.99]
+          --iters 2000 [--no-head-norm --lr 0.0002] [--warmup 200] [--arch small] [--augment] [--ema 0.99] [--whole]
 
 Each run is ``train-mtl``'s own ``run`` on N training grasps (fold and seed = the run's
 index), stopped after the first 10% of an ``--iters`` schedule: warm-up and learning-rate
@@ -13,6 +13,12 @@ also writes one row per run (size, seed, each AUC, dead share), so two recipes r
 seeds can be compared seed by seed: ``--against FILE`` (another run's ``--csv``) prints, per
 size, the mean paired difference this run minus that one over the seeds both ran, with its 95%
 t-interval.
+
+``--whole`` asks how far the start is from what the run reaches at all: it trains the whole
+``--iters`` schedule, evaluating every 10%, and reports beside the first 10%'s figures the test
+AUC at the iteration the validation objects chose and the highest test AUC of any evaluation.
+That highest is chosen on the test split, so it is a bound on what any iteration of the run
+reached, never a model's figure. The dead-unit share is then the last iteration's.
 """
 
 from __future__ import annotations
@@ -45,6 +51,21 @@ def dead_share(run_dir: Path, patches: np.ndarray) -> float:
         h.remove()
     alive = torch.cat([(o > 0).any(dim=0) for o in outs])
     return float(1 - alive.float().mean())
+
+
+def figures(run_dir: Path, first: int, names: list[str]) -> dict:
+    """``names`` of one run folder: each logged figure at iteration ``first``; ``chosen_grasp_auc``
+    the test AUC where the validation AUC was highest (its first such evaluation, as train-mtl
+    chooses); ``best_grasp_auc`` the highest test AUC of any evaluation."""
+    with open(run_dir / "metrics.csv", newline="") as f:
+        rows = [{k: float(v) if v else None for k, v in r.items()} for r in csv.DictReader(f)]
+    start = next(r for r in rows if r["iteration"] == first)
+    out = {n: start[n] for n in names if n in start}
+    if "chosen_grasp_auc" in names:
+        out["chosen_grasp_auc"] = max(rows, key=lambda r: r["val_grasp_auc"])["grasp_auc"]
+    if "best_grasp_auc" in names:
+        out["best_grasp_auc"] = max(r["grasp_auc"] for r in rows)
+    return out
 
 
 def print_paired(rows: list[dict], against: Path, size: int, names: list[str]) -> None:
@@ -87,6 +108,8 @@ def main() -> None:
     p.add_argument("--val-share", type=float, default=0.1,
                    help="training objects held out; their AUC is the one reported (0: the test split's)")
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--whole", action="store_true",
+                   help="train the whole schedule; also report the chosen and the highest test AUC")
     p.add_argument("--csv", type=Path, default=None, help="also write one row per run here")
     p.add_argument("--against", type=Path, default=None,
                    help="another run's --csv: print the paired difference, this minus that, per size")
@@ -102,6 +125,10 @@ def main() -> None:
     which = "val_grasp_auc" if a.val_share else "grasp_auc"
     print(f"arch {a.arch}, {extra or 'preset defaults'}, {which} at iteration {first} of {a.iters}")
     names = [which, "grasp_auc"] if which != "grasp_auc" else [which]
+    if a.whole:
+        print(f"whole runs of {a.iters} iterations: also the test AUC at the iteration the validation objects"
+              " chose, and the highest of any evaluation (chosen on the test split: a bound, not a model's figure)")
+        names += ["chosen_grasp_auc", "best_grasp_auc"] if a.val_share else ["best_grasp_auc"]
     print("| grasps | runs | " + " | ".join(f"{n} >= 0.65 | {n} min / median / max" for n in names)
           + " | dead head units, median |")
     print("| --- | --- | " + " | ".join("--- | ---" for _ in names) + " | --- |")
@@ -110,10 +137,10 @@ def main() -> None:
         for size in a.sizes:
             for seed in range(a.seeds):
                 with tempfile.TemporaryDirectory() as out:
-                    m = run(TrainConfig(data=tuple(a.data), out=out, n_grasp=size, arch=a.arch, iters=first,
-                                        eval_every=first, seed=seed, fold=seed, threads=a.threads,
-                                        val_share=a.val_share, **extra))
-                    rows.append({"grasps": size, "seed": seed, **{n: m[n] for n in names},
+                    run(TrainConfig(data=tuple(a.data), out=out, n_grasp=size, arch=a.arch,
+                                    iters=a.iters if a.whole else first, eval_every=first, seed=seed,
+                                    fold=seed, threads=a.threads, val_share=a.val_share, **extra))
+                    rows.append({"grasps": size, "seed": seed, **figures(Path(out), first, names),
                                  "dead": dead_share(Path(out), patches)})
             these = [r for r in rows if r["grasps"] == size]
             cells = []
