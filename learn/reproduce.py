@@ -211,6 +211,9 @@ class Sweep:
     total: tuple[int, ...] = ()
     """Only the points at these total sizes, among them the totals a preset leaves out unless
     named (quick: 20000). None given: every total of the preset's grid."""
+    ema: float = 0.0
+    """Evaluate, choose and save every run's moving average of the weights with this decay
+    (train-mtl --ema; not the presets' recipe). 0: off, and the runs are the sweeps' without it."""
 
     def __post_init__(self):
         if "all" in self.figures:
@@ -257,7 +260,7 @@ def train_config(sweep: Sweep, counts: dict[str, int], fold: int):
     return TrainConfig(data=sweep.data, out="", n_grasp=counts["grasp"], n_push=counts["push"],
                        n_poke=counts["poke"], arch=p.arch, iters=p.iterations(total), batch=p.batch,
                        eval_every=p.eval_every, seed=fold, fold=fold, threads=sweep.threads, device=sweep.device,
-                       val_share=p.val_share, val_max=p.val_max,
+                       val_share=p.val_share, val_max=p.val_max, ema=sweep.ema,
                        grasp_success_share=REGIMES[sweep.regime] if counts["grasp"] else 0.0)
 
 
@@ -379,7 +382,7 @@ def _selected(metrics: dict, task: str) -> dict:
 
 
 RUN_COLUMNS = ["figure", "task", "regime", "total", "condition", "n_grasp", "n_push", "n_poke", "fold", "seed",
-               "preset", "iterations", "selected_iteration", "run", "code_version", "baseline"]
+               "preset", "ema", "iterations", "selected_iteration", "run", "code_version", "baseline"]
 
 
 def collect_rows(sweep: Sweep, rows) -> list[dict]:
@@ -393,7 +396,7 @@ def collect_rows(sweep: Sweep, rows) -> list[dict]:
             if (Path(cfg.out) / "key.json").is_file() else ""
         row = {"figure": point.figure, "task": point.task, "regime": sweep.regime, "total": point.total,
                "condition": point.condition, **{f"n_{t}": n for t, n in point.counts}, "fold": fold,
-               "seed": cfg.seed, "preset": sweep.preset, "iterations": cfg.iters, "run": key,
+               "seed": cfg.seed, "preset": sweep.preset, "ema": cfg.ema, "iterations": cfg.iters, "run": key,
                "code_version": version, "baseline": point.baseline or ""}
         row |= _selected(m, point.task)
         for k, v in m.items():  # the ceilings are the run's; the rest are its last iteration's
@@ -449,7 +452,7 @@ def summarise(sweep: Sweep, table: list[dict]) -> dict:
                     m: interval([folds[f][m] - base[f][m] for f in common]) for m in PAIRED_OTHER[task]
                     if m != metric and all(m in folds[f] and m in base[f] for f in common)}
         points_out.append(point)
-    return {"preset": sweep.preset, "regime": sweep.regime, "headline": {t: HEADLINE[(t, sweep.regime)] for t in
+    return {"preset": sweep.preset, "regime": sweep.regime, "ema": sweep.ema, "headline": {t: HEADLINE[(t, sweep.regime)] for t in
                                                                             sweep.task},
             "left_out": PRESETS[sweep.preset].left_out, "points": points_out, "verdicts": verdicts(points_out)}
 

@@ -67,6 +67,10 @@ def test_run_key_ignores_where_and_how_fast(data, tmp_path):
     assert R.run_key(dataclasses.replace(cfg, seed=1), fp) != key
     assert R.run_key(dataclasses.replace(cfg, n_grasp=9), fp) != key
     assert R.run_key(cfg, fp + [["extra.h5", 1]]) != key
+    # --ema makes runs of their own
+    averaged = R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path), preset="smoke", ema=0.99)
+    assert R.train_config(averaged, {"grasp": 8, "push": 8, "poke": 0}, 0) == dataclasses.replace(cfg, ema=0.99)
+    assert R.run_key(dataclasses.replace(cfg, ema=0.99), fp) != key
     keys = {(p.task, p.condition): k for p, fold, k, _ in R.plan(sweep) if p.total == 32}
     assert keys[("grasp", "50% grasp + 50% push")] == keys[("push", "50% grasp + 50% push")]  # trained once
     assert keys[("grasp", "task-specific")] != keys[("push", "task-specific")]
@@ -130,6 +134,8 @@ def test_bad_sweeps_are_refused(data, tmp_path, capsys):
     assert R.main(["fig7", "--data", str(data), "--out", str(tmp_path / "c"), "--task", "push",
                    "--condition", "50% grasp + 50% push"]) == 2  # the push family's label is '50% push + ...'
     assert "50% push + 50% grasp" in capsys.readouterr().err
+    assert R.main(["fig5", "--data", str(data), "--out", str(tmp_path / "e"), "--preset", "smoke", "--ema", "1"]) == 2
+    assert "--ema" in capsys.readouterr().err
 
 
 def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
@@ -160,9 +166,9 @@ def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
         csv_rows = list(csv.DictReader(f))
     assert len(csv_rows) == len(rows)
     first = csv_rows[0]
-    assert {"figure", "task", "total", "n_grasp", "n_push", "n_poke", "fold", "seed", "preset", "code_version",
+    assert {"figure", "task", "total", "n_grasp", "n_push", "n_poke", "fold", "seed", "preset", "ema", "code_version",
             "selected_iteration", "grasp_error", "grasp_balanced_error", "grasp_auc"} <= first.keys()
-    assert first["code_version"].startswith("0.")
+    assert first["code_version"].startswith("0.") and float(first["ema"]) == 0.0
     summary = json.loads((out / "summary.json").read_text())
     pts = summary["points"]
     assert len(pts) == len({(r["figure"], r["task"], r["total"], r["condition"]) for r in csv_rows})
