@@ -94,8 +94,8 @@ def main() -> None:
     p.add_argument("--data", nargs="+", required=True)
     p.add_argument("--sizes", nargs="+", type=int, default=[1000, 5000, 40000])
     p.add_argument("--seeds", type=int, default=10)
-    p.add_argument("--first-seed", type=int, default=0,
-                   help="seeds FIRST to FIRST + SEEDS - 1 (to split one sweep across processes)")
+    p.add_argument("--seed-list", type=int, nargs="+", default=None,
+                   help="these seeds instead of 0 to SEEDS - 1 (to split one sweep across processes)")
     p.add_argument("--iters", type=int, default=2000, help="the schedule whose first 10%% is run")
     p.add_argument("--arch", default="small")
     p.add_argument("--lr", type=float, default=None, help="default: train-mtl's for the preset")
@@ -137,7 +137,7 @@ def main() -> None:
     rows = []
     with cached():  # every run draws from the same arrays: read each shard folder once
         for size in a.sizes:
-            for seed in range(a.first_seed, a.first_seed + a.seeds):
+            for seed in a.seed_list or range(a.seeds):
                 with tempfile.TemporaryDirectory() as out:
                     run(TrainConfig(data=tuple(a.data), out=out, n_grasp=size, arch=a.arch,
                                     iters=a.iters if a.whole else first, eval_every=first, seed=seed,
