@@ -16,7 +16,8 @@ t-interval.
 
 ``--whole`` asks how far the start is from what the run reaches at all: it trains the whole
 ``--iters`` schedule, evaluating every 10%, and reports beside the first 10%'s figures the test
-AUC at the iteration the validation objects chose and the highest test AUC of any evaluation.
+AUC at the iteration the validation objects chose, the highest test AUC of any evaluation,
+and the first iteration at which it reached 0.65.
 That highest is chosen on the test split, so it is a bound on what any iteration of the run
 reached, never a model's figure. The dead-unit share is then the last iteration's.
 """
@@ -56,7 +57,8 @@ def dead_share(run_dir: Path, patches: np.ndarray) -> float:
 def figures(run_dir: Path, first: int, names: list[str]) -> dict:
     """``names`` of one run folder: each logged figure at iteration ``first``; ``chosen_grasp_auc``
     the test AUC where the validation AUC was highest (its first such evaluation, as train-mtl
-    chooses); ``best_grasp_auc`` the highest test AUC of any evaluation."""
+    chooses); ``best_grasp_auc`` the highest test AUC of any evaluation, and with it
+    ``first_left``, the first iteration whose test AUC is at least ``LEFT`` (None: none)."""
     with open(run_dir / "metrics.csv", newline="") as f:
         rows = [{k: float(v) if v else None for k, v in r.items()} for r in csv.DictReader(f)]
     start = next(r for r in rows if r["iteration"] == first)
@@ -65,6 +67,7 @@ def figures(run_dir: Path, first: int, names: list[str]) -> dict:
         out["chosen_grasp_auc"] = max(rows, key=lambda r: r["val_grasp_auc"])["grasp_auc"]
     if "best_grasp_auc" in names:
         out["best_grasp_auc"] = max(r["grasp_auc"] for r in rows)
+        out["first_left"] = next((int(r["iteration"]) for r in rows if r["grasp_auc"] >= LEFT), None)
     return out
 
 
@@ -151,6 +154,9 @@ def main() -> None:
                 cells.append(f"{(v >= LEFT).sum()} | {v.min():.3f} / {np.median(v):.3f} / {v.max():.3f}")
             dead = np.median([r["dead"] for r in these])
             print(f"| {size} | {len(these)} | " + " | ".join(cells) + f" | {dead:.2f} |", flush=True)
+            if a.whole:
+                print(f"  {size} grasps, first iteration at a test AUC >= {LEFT}, per seed: " + ", ".join(
+                    f"{r['seed']}: {r['first_left'] or 'never'}" for r in these))
             if a.against:
                 print_paired(rows, a.against, size, names)
             if a.csv:
