@@ -114,7 +114,8 @@ def main() -> None:
                    help="training objects held out; their AUC is the one reported (0: the test split's)")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--whole", action="store_true",
-                   help="train the whole schedule; also report the chosen and the highest test AUC")
+                   help="train the whole schedule; also report the chosen and the highest test AUC, and when "
+                        "it first reached 0.65")
     p.add_argument("--csv", type=Path, default=None, help="also write one row per run here")
     p.add_argument("--against", type=Path, default=None,
                    help="another run's --csv: print the paired difference, this minus that, per size")
@@ -132,7 +133,8 @@ def main() -> None:
     names = [which, "grasp_auc"] if which != "grasp_auc" else [which]
     if a.whole:
         print(f"whole runs of {a.iters} iterations: also the test AUC at the iteration the validation objects"
-              " chose, and the highest of any evaluation (chosen on the test split: a bound, not a model's figure)")
+              " chose, the highest of any evaluation (chosen on the test split: a bound, not a model's figure),"
+              f" and the first iteration at {LEFT}")
         names += ["chosen_grasp_auc", "best_grasp_auc"] if a.val_share else ["best_grasp_auc"]
     print("| grasps | runs | " + " | ".join(f"{n} >= 0.65 | {n} min / median / max" for n in names)
           + " | dead head units, median |")

@@ -452,8 +452,8 @@ def summarise(sweep: Sweep, table: list[dict]) -> dict:
                     m: interval([folds[f][m] - base[f][m] for f in common]) for m in PAIRED_OTHER[task]
                     if m != metric and all(m in folds[f] and m in base[f] for f in common)}
         points_out.append(point)
-    return {"preset": sweep.preset, "regime": sweep.regime, "ema": sweep.ema, "headline": {t: HEADLINE[(t, sweep.regime)] for t in
-                                                                            sweep.task},
+    return {"preset": sweep.preset, "regime": sweep.regime, "ema": sweep.ema,
+            "headline": {t: HEADLINE[(t, sweep.regime)] for t in sweep.task},
             "left_out": PRESETS[sweep.preset].left_out, "points": points_out, "verdicts": verdicts(points_out)}
 
 
