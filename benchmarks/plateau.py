@@ -54,17 +54,17 @@ def dead_share(run_dir: Path, patches: np.ndarray) -> float:
     return float(1 - alive.float().mean())
 
 
-def figures(run_dir: Path, first: int, names: list[str]) -> dict:
-    """``names`` of one run folder: each logged figure at iteration ``first``; ``chosen_grasp_auc``
-    the test AUC where the validation AUC was highest (its first such evaluation, as train-mtl
-    chooses); ``best_grasp_auc`` the highest test AUC of any evaluation, and with it
+def figures(run_dir: Path, final: dict, first: int, names: list[str]) -> dict:
+    """``names`` of one run folder (``final``: what its ``run`` returned): each logged figure at
+    iteration ``first``; ``chosen_grasp_auc`` the test AUC at the iteration train-mtl's validation
+    choice picked; ``best_grasp_auc`` the highest test AUC of any evaluation, and with it
     ``first_left``, the first iteration whose test AUC is at least ``LEFT`` (None: none)."""
     with open(run_dir / "metrics.csv", newline="") as f:
         rows = [{k: float(v) if v else None for k, v in r.items()} for r in csv.DictReader(f)]
     start = next(r for r in rows if r["iteration"] == first)
     out = {n: start[n] for n in names if n in start}
     if "chosen_grasp_auc" in names:
-        out["chosen_grasp_auc"] = max(rows, key=lambda r: r["val_grasp_auc"])["grasp_auc"]
+        out["chosen_grasp_auc"] = final["selected"]["grasp"]["grasp_auc"]
     if "best_grasp_auc" in names:
         out["best_grasp_auc"] = max(r["grasp_auc"] for r in rows)
         out["first_left"] = next((int(r["iteration"]) for r in rows if r["grasp_auc"] >= LEFT), None)
@@ -144,10 +144,10 @@ def main() -> None:
         for size in a.sizes:
             for seed in a.seed_list or range(a.seeds):
                 with tempfile.TemporaryDirectory() as out:
-                    run(TrainConfig(data=tuple(a.data), out=out, n_grasp=size, arch=a.arch,
-                                    iters=a.iters if a.whole else first, eval_every=first, seed=seed,
-                                    fold=seed, threads=a.threads, val_share=a.val_share, **extra))
-                    rows.append({"grasps": size, "seed": seed, **figures(Path(out), first, names),
+                    m = run(TrainConfig(data=tuple(a.data), out=out, n_grasp=size, arch=a.arch,
+                                        iters=a.iters if a.whole else first, eval_every=first, seed=seed,
+                                        fold=seed, threads=a.threads, val_share=a.val_share, **extra))
+                    rows.append({"grasps": size, "seed": seed, **figures(Path(out), m, first, names),
                                  "dead": dead_share(Path(out), patches)})
             these = [r for r in rows if r["grasps"] == size]
             cells = []
