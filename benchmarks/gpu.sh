@@ -1,0 +1,122 @@
+#!/usr/bin/env bash
+# The training figures a GPU gives, in one run of a few minutes on one CUDA card, so that they
+# can all be measured in a short loan of a GPU machine:
+#
+#   bash benchmarks/gpu.sh --make-data DATA     # once, on any machine with the project (CPU, ~3 min)
+#   bash benchmarks/gpu.sh DATA OUT             # on the GPU machine
+#
+# --make-data collects a small three-task dataset (about 20 MB) for the run below; the run
+# itself needs torch, numpy, h5py and safetensors, not MuJoCo, so DATA can be made elsewhere
+# and copied. The run writes OUT/NAME.log for each step and prints every figure:
+#
+#   device.log          the GPU, its driver and torch's view of it
+#   step-bf16.log       benchmarks/train.py, both presets, bf16 autocast (train-mtl's default on a GPU)
+#   step-fp32.log       the same for `paper` in float32
+#   step-compile.log    the same for `paper` with torch.compile
+#   paper-run.log       train-mtl --arch paper on DATA's three tasks, ITERS iterations with
+#                       evaluations: seconds per iteration of the whole run (data path and
+#                       evaluations included), what the paper's 20K iterations would take at
+#                       that rate, and whether the preset's recipe leaves the coin flip there
+#   warp.log            benchmarks/warp_backend.py, only when mujoco_warp imports
+#
+# Settings (environment): PYTHON (default .venv/bin/python, else python3), DEVICE (cuda),
+# ITERS (paper-run iterations, 2000), STEP_ITERS (timed iterations per step benchmark, 50),
+# WARP_WORLDS ("64 512 4096"), WARP_EPISODES (4096). A step that fails is reported and the
+# next one runs; the exit status is the number of failed steps. With DEVICE=cpu and small
+# ITERS and STEP_ITERS the script checks itself on a CPU (its figures then say nothing of a GPU).
+set -uo pipefail
+cd "$(dirname "$0")/.."
+if [ -n "${PYTHON:-}" ]; then PY=$PYTHON; elif [ -x .venv/bin/python ]; then PY=.venv/bin/python; else PY=python3; fi
+export MUJOCO_GL=${MUJOCO_GL:-egl} PYTHONUNBUFFERED=1
+
+# Training counts of the paper run; --make-data collects enough of each beside the 8 held-out
+# objects (--val-share 0.1): about 1 push in 12 misses, 1 poke in 15 finds no spot.
+N_GRASP=2000 N_PUSH=900 N_POKE=600
+
+if [ "${1:-}" = "--make-data" ]; then
+  [ $# -eq 2 ] || { echo "usage: bash benchmarks/gpu.sh --make-data DATA" >&2; exit 2; }
+  d=$2
+  for args in "grasp --n 2500" "grasp --n 500 --split test" "push --n 1200" "push --n 300 --split test" \
+              "poke --n 800" "poke --n 200 --split test"; do
+    # shellcheck disable=SC2086
+    $PY -m pushgrasp.collect.cli --task $args --seed 11 --out "$d" || exit 1
+  done
+  echo "gpu.sh: data in $d ($(du -sh "$d" | cut -f1)); next, on the GPU machine: bash benchmarks/gpu.sh $d OUT"
+  exit 0
+fi
+
+[ $# -eq 2 ] || { echo "usage: bash benchmarks/gpu.sh DATA OUT   (or --make-data DATA)" >&2; exit 2; }
+DATA=$1 OUT=$2
+[ -d "$DATA" ] || { echo "gpu.sh: no data folder $DATA: make it with bash benchmarks/gpu.sh --make-data $DATA" >&2; exit 2; }
+mkdir -p "$OUT" || exit 2
+DEVICE=${DEVICE:-cuda} ITERS=${ITERS:-2000} STEP_ITERS=${STEP_ITERS:-50}
+failed=0
+
+step() {  # step NAME COMMAND...: run it, its output to OUT/NAME.log and here, its time after it
+  local name=$1; shift
+  echo "== $name: $*"
+  local t0=$SECONDS
+  "$@" 2>&1 | tee "$OUT/$name.log"
+  local rc=${PIPESTATUS[0]}
+  echo "== $name: exit $rc after $((SECONDS - t0)) s"
+  [ "$rc" -eq 0 ] || failed=$((failed + 1))
+}
+
+device_info() {
+  command -v nvidia-smi >/dev/null && nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv
+  $PY - "$DEVICE" <<'EOF'
+import sys, torch
+d = torch.device(sys.argv[1])
+print(f"torch {torch.__version__}, cuda {torch.version.cuda}, cudnn {torch.backends.cudnn.version()}")
+if d.type == "cuda":
+    p = torch.cuda.get_device_properties(d)
+    print(f"{p.name}: {p.multi_processor_count} SMs, {p.total_memory / 2**30:.1f} GiB, capability {p.major}.{p.minor}, "
+          f"bf16 {torch.cuda.is_bf16_supported()}")
+else:
+    print(f"CPU, {torch.get_num_threads()} threads: these figures say nothing of a GPU")
+EOF
+}
+
+paper_run() {
+  local run=$OUT/paper-run
+  rm -rf "$run"
+  $PY -m pushgrasp.learn.train --data "$DATA" --n-grasp $N_GRASP --n-push $N_PUSH --n-poke $N_POKE --arch paper \
+    --val-share 0.1 --iters "$ITERS" --eval-every $((ITERS / 4 > 0 ? ITERS / 4 : 1)) --device "$DEVICE" --seed 0 \
+    --out "$run" || return 1
+  $PY - "$run" <<'EOF'
+import csv, json, sys
+from pathlib import Path
+run = Path(sys.argv[1])
+m = json.loads((run / "metrics.json").read_text())
+rows = list(csv.DictReader((run / "metrics.csv").open()))
+s = m["seconds"] / m["iterations"]
+print(f"paper, three tasks: {m['iterations']} iterations in {m['seconds']:.1f} s, {s:.4f} s an iteration with "
+      f"the data path and {len(rows)} evaluations; the paper's 20,000 iterations at that rate: {20000 * s / 60:.1f} min "
+      f"(goal: at most 10 min, 0.03 s an iteration)")
+if len(rows) > 1:  # the rate between the first and the last evaluation, past the start's one-off costs
+    it = [int(r["iteration"]) for r in rows]
+    sec = [float(r["seconds"]) for r in rows]
+    print(f"between iterations {it[0]} and {it[-1]}: {(sec[-1] - sec[0]) / (it[-1] - it[0]):.4f} s an iteration")
+shown = [k for k in ("loss", "grasp_auc", "val_grasp_auc", "push_mse", "poke_mse") if rows[0].get(k)]
+print("| iteration | " + " | ".join(k if k.startswith("val_") or k == "loss" else "test_" + k for k in shown) + " |")
+for r in rows:
+    print(f"| {r['iteration']} | " + " | ".join(f"{float(r[k]):.3f}" for k in shown) + " |")
+print(f"chosen iterations (validation): {m.get('selected')}")
+EOF
+}
+
+step device device_info
+step step-bf16 $PY benchmarks/train.py --arch small paper --device "$DEVICE" --iters "$STEP_ITERS"
+step step-fp32 $PY benchmarks/train.py --arch paper --device "$DEVICE" --iters "$STEP_ITERS" --precision fp32
+step step-compile $PY benchmarks/train.py --arch paper --device "$DEVICE" --iters "$STEP_ITERS" --compile
+step paper-run paper_run
+if $PY -c "import mujoco_warp" 2>/dev/null; then
+  warp_dev=$DEVICE; [ "$DEVICE" = cuda ] && warp_dev=cuda:0
+  # shellcheck disable=SC2086
+  step warp $PY benchmarks/warp_backend.py --worlds ${WARP_WORLDS:-64 512 4096} --episodes "${WARP_EPISODES:-4096}" \
+    --render cpu warp --device "$warp_dev"
+else
+  echo "== warp: skipped (mujoco_warp does not import: pip install '.[gpu]')"
+fi
+echo "gpu.sh: $failed step(s) failed; logs in $OUT"
+exit "$failed"
