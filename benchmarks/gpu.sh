@@ -13,6 +13,9 @@
 #   step-bf16.log       benchmarks/train.py, both presets, bf16 autocast (train-mtl's default on a GPU)
 #   step-fp32.log       the same for `paper` in float32
 #   step-compile.log    the same for `paper` with torch.compile
+#   small-run.log       train-mtl --arch small on DATA's three tasks, SMALL_ITERS iterations: its
+#                       figures beside the same run's on a CPU (docs/benchmarks.md), so the GPU
+#                       path (bf16 autocast, channels-last) is seen to learn as the CPU path does
 #   paper-run.log       train-mtl --arch paper on DATA's three tasks, ITERS iterations with
 #                       evaluations: seconds per iteration of the whole run (data path and
 #                       evaluations included), what the paper's 20K iterations would take at
@@ -20,8 +23,9 @@
 #   warp.log            benchmarks/warp_backend.py, only when mujoco_warp imports
 #
 # Settings (environment): PYTHON (default .venv/bin/python, else python3), DEVICE (cuda),
-# ITERS (paper-run iterations, 2000), STEP_ITERS (timed iterations per step benchmark, 50),
-# WARP_WORLDS ("64 512 4096"), WARP_EPISODES (4096). A step that fails is reported and the
+# ITERS (paper-run iterations, 2000), SMALL_ITERS (small-run iterations, 1000), STEP_ITERS
+# (timed iterations per step benchmark, 50), WARP_WORLDS ("64 512 4096"), WARP_EPISODES
+# (4096), STEPS (the names above to run, default all). A step that fails is reported and the
 # next one runs; the exit status is the number of failed steps. With DEVICE=cpu and small
 # ITERS and STEP_ITERS the script checks itself on a CPU (its figures then say nothing of a GPU).
 set -uo pipefail
@@ -52,8 +56,11 @@ mkdir -p "$OUT" || exit 2
 DEVICE=${DEVICE:-cuda} ITERS=${ITERS:-2000} STEP_ITERS=${STEP_ITERS:-50}
 failed=0
 
+STEPS=${STEPS:-device step-bf16 step-fp32 step-compile small-run paper-run warp}
+
 step() {  # step NAME COMMAND...: run it, its output to OUT/NAME.log and here, its time after it
   local name=$1; shift
+  [[ " $STEPS " == *" $name "* ]] || return 0
   echo "== $name: $*"
   local t0=$SECONDS
   "$@" 2>&1 | tee "$OUT/$name.log"
@@ -77,22 +84,22 @@ else:
 EOF
 }
 
-paper_run() {
-  local run=$OUT/paper-run
+preset_run() {  # preset_run ARCH ITERS: train-mtl on DATA's three tasks, then its figures
+  local arch=$1 iters=$2 run=$OUT/$1-run
   rm -rf "$run"
-  $PY -m pushgrasp.learn.train --data "$DATA" --n-grasp $N_GRASP --n-push $N_PUSH --n-poke $N_POKE --arch paper \
-    --val-share 0.1 --iters "$ITERS" --eval-every $((ITERS / 4 > 0 ? ITERS / 4 : 1)) --device "$DEVICE" --seed 0 \
+  $PY -m pushgrasp.learn.train --data "$DATA" --n-grasp $N_GRASP --n-push $N_PUSH --n-poke $N_POKE --arch "$arch" \
+    --val-share 0.1 --iters "$iters" --eval-every $((iters / 4 > 0 ? iters / 4 : 1)) --device "$DEVICE" --seed 0 \
     --out "$run" || return 1
-  $PY - "$run" <<'EOF'
+  $PY - "$run" "$arch" <<'EOF'
 import csv, json, sys
 from pathlib import Path
-run = Path(sys.argv[1])
+run, arch = Path(sys.argv[1]), sys.argv[2]
 m = json.loads((run / "metrics.json").read_text())
 rows = list(csv.DictReader((run / "metrics.csv").open()))
 s = m["seconds"] / m["iterations"]
-print(f"paper, three tasks: {m['iterations']} iterations in {m['seconds']:.1f} s, {s:.4f} s an iteration with "
-      f"the data path and {len(rows)} evaluations; the paper's 20,000 iterations at that rate: {20000 * s / 60:.1f} min "
-      f"(goal: at most 10 min, 0.03 s an iteration)")
+print(f"{arch}, three tasks: {m['iterations']} iterations in {m['seconds']:.1f} s, {s:.4f} s an iteration with "
+      f"the data path and {len(rows)} evaluations; 20,000 iterations at that rate: {20000 * s / 60:.1f} min"
+      + (" (goal for the paper's schedule: at most 10 min, 0.03 s an iteration)" if arch == "paper" else ""))
 if len(rows) > 1:  # the rate between the first and the last evaluation, past the start's one-off costs
     it = [int(r["iteration"]) for r in rows]
     sec = [float(r["seconds"]) for r in rows]
@@ -101,7 +108,9 @@ shown = [k for k in ("loss", "grasp_auc", "val_grasp_auc", "push_mse", "poke_mse
 print("| iteration | " + " | ".join(k if k.startswith("val_") or k == "loss" else "test_" + k for k in shown) + " |")
 for r in rows:
     print(f"| {r['iteration']} | " + " | ".join(f"{float(r[k]):.3f}" for k in shown) + " |")
-print(f"chosen iterations (validation): {m.get('selected')}")
+for task, c in m["selected"].items():  # the iteration each task's validation figure chose, and its test figures
+    print(f"{task}: chosen iteration {c['iteration']}; test " + ", ".join(
+        f"{k} {c[k]:.3f}" for k in ("grasp_auc", "grasp_error", "push_mse", "poke_mse") if k in c))
 EOF
 }
 
@@ -109,8 +118,11 @@ step device device_info
 step step-bf16 $PY benchmarks/train.py --arch small paper --device "$DEVICE" --iters "$STEP_ITERS"
 step step-fp32 $PY benchmarks/train.py --arch paper --device "$DEVICE" --iters "$STEP_ITERS" --precision fp32
 step step-compile $PY benchmarks/train.py --arch paper --device "$DEVICE" --iters "$STEP_ITERS" --compile
-step paper-run paper_run
-if $PY -c "import mujoco_warp" 2>/dev/null; then
+step small-run preset_run small "${SMALL_ITERS:-1000}"
+step paper-run preset_run paper "$ITERS"
+if [[ " $STEPS " != *" warp "* ]]; then
+  :
+elif $PY -c "import mujoco_warp" 2>/dev/null; then
   warp_dev=$DEVICE; [ "$DEVICE" = cuda ] && warp_dev=cuda:0
   # shellcheck disable=SC2086
   step warp $PY benchmarks/warp_backend.py --worlds ${WARP_WORLDS:-64 512 4096} --episodes "${WARP_EPISODES:-4096}" \
