@@ -24,8 +24,8 @@
 #
 # Settings (environment): PYTHON (default .venv/bin/python, else python3), DEVICE (cuda),
 # ITERS (paper-run iterations, 2000), SMALL_ITERS (small-run iterations, 1000), STEP_ITERS
-# (timed iterations per step benchmark, 50), WARP_WORLDS ("64 512 4096"), WARP_EPISODES
-# (4096), STEPS (the names above to run, default all). A step that fails is reported and the
+# (timed iterations per step benchmark, 50), WARP_WORLDS ("64 512 4096"; "4 16" on a CPU),
+# WARP_EPISODES (4096; 32 on a CPU), STEPS (the names above to run, default all). A step that fails is reported and the
 # next one runs; the exit status is the number of failed steps. With DEVICE=cpu and small
 # ITERS and STEP_ITERS the script checks itself on a CPU (its figures then say nothing of a GPU).
 set -uo pipefail
@@ -124,9 +124,10 @@ if [[ " $STEPS " != *" warp "* ]]; then
   :
 elif $PY -c "import mujoco_warp" 2>/dev/null; then
   warp_dev=$DEVICE; [ "$DEVICE" = cuda ] && warp_dev=cuda:0
+  if [ "$DEVICE" = cpu ]; then worlds=${WARP_WORLDS:-4 16} episodes=${WARP_EPISODES:-32}  # Warp's CPU device: slow
+  else worlds=${WARP_WORLDS:-64 512 4096} episodes=${WARP_EPISODES:-4096}; fi
   # shellcheck disable=SC2086
-  step warp $PY benchmarks/warp_backend.py --worlds ${WARP_WORLDS:-64 512 4096} --episodes "${WARP_EPISODES:-4096}" \
-    --render cpu warp --device "$warp_dev"
+  step warp $PY benchmarks/warp_backend.py --worlds $worlds --episodes "$episodes" --render cpu warp --device "$warp_dev"
 else
   echo "== warp: skipped (mujoco_warp does not import: pip install '.[gpu]')"
 fi
