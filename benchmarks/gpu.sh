@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# The training figures a GPU gives, in one run of a few minutes on one CUDA card, so that they
-# can all be measured in a short loan of a GPU machine:
+# The figures only a GPU gives (training speed, the paper preset's schedule, MuJoCo Warp's
+# throughput), in one run of a few minutes on one CUDA card:
 #
 #   bash benchmarks/gpu.sh --make-data DATA     # once, on any machine with the project (CPU, ~3 min)
 #   bash benchmarks/gpu.sh DATA OUT             # on the GPU machine
 #
-# --make-data collects a small three-task dataset (about 20 MB) for the run below; the run
+# --make-data collects a small three-task dataset (about 17 MB) for the run below; the run
 # itself needs torch, numpy, h5py and safetensors, not MuJoCo, so DATA can be made elsewhere
 # and copied. The run writes OUT/NAME.log for each step and prints every figure:
 #
@@ -25,15 +25,16 @@
 # Settings (environment): PYTHON (default .venv/bin/python, else python3), DEVICE (cuda),
 # ITERS (paper-run iterations, 2000), SMALL_ITERS (small-run iterations, 1000), STEP_ITERS
 # (timed iterations per step benchmark, 50), WARP_WORLDS ("64 512 4096"; "4 16" on a CPU),
-# WARP_EPISODES (4096; 32 on a CPU), STEPS (the names above to run, default all). A step that fails is reported and the
-# next one runs; the exit status is the number of failed steps. With DEVICE=cpu and small
-# ITERS and STEP_ITERS the script checks itself on a CPU (its figures then say nothing of a GPU).
+# WARP_EPISODES (4096; 32 on a CPU), STEPS (the names above to run, default all). A step that
+# fails is reported and the next one runs; the exit status is the number of failed steps.
+# With DEVICE=cpu and small ITERS and STEP_ITERS the script checks itself on a CPU (its
+# figures then say nothing of a GPU).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 if [ -n "${PYTHON:-}" ]; then PY=$PYTHON; elif [ -x .venv/bin/python ]; then PY=.venv/bin/python; else PY=python3; fi
 export MUJOCO_GL=${MUJOCO_GL:-egl} PYTHONUNBUFFERED=1
 
-# Training counts of the paper run; --make-data collects enough of each beside the 8 held-out
+# Training counts of the small and paper runs; --make-data collects enough of each beside the 8 held-out
 # objects (--val-share 0.1): about 1 push in 12 misses, 1 poke in 15 finds no spot.
 N_GRASP=2000 N_PUSH=900 N_POKE=600
 
