@@ -87,7 +87,7 @@ EOF
 
 preset_run() {  # preset_run ARCH ITERS: train-mtl on DATA's three tasks, then its figures
   local arch=$1 iters=$2 run=$OUT/$1-run
-  rm -rf "$run"
+  rm -rf "$run"  # a fresh run every time: train-mtl would resume or skip a run of the same configuration
   $PY -m pushgrasp.learn.train --data "$DATA" --n-grasp $N_GRASP --n-push $N_PUSH --n-poke $N_POKE --arch "$arch" \
     --val-share 0.1 --iters "$iters" --eval-every $((iters / 4 > 0 ? iters / 4 : 1)) --device "$DEVICE" --seed 0 \
     --out "$run" || return 1
@@ -115,22 +115,25 @@ for task, c in m["selected"].items():  # the iteration each task's validation fi
 EOF
 }
 
+warp_run() {  # benchmarks/warp_backend.py, a few worlds on a CPU (Warp's CPU device is slow); skipped without Warp
+  if ! $PY -c "import mujoco_warp" 2>/dev/null; then
+    echo "skipped: mujoco_warp does not import (pip install '.[gpu]')"
+    return 0
+  fi
+  local dev=$DEVICE worlds episodes
+  [ "$DEVICE" = cuda ] && dev=cuda:0
+  if [ "$DEVICE" = cpu ]; then worlds=${WARP_WORLDS:-4 16} episodes=${WARP_EPISODES:-32}
+  else worlds=${WARP_WORLDS:-64 512 4096} episodes=${WARP_EPISODES:-4096}; fi
+  # shellcheck disable=SC2086
+  $PY benchmarks/warp_backend.py --worlds $worlds --episodes "$episodes" --render cpu warp --device "$dev"
+}
+
 step device device_info
 step step-bf16 $PY benchmarks/train.py --arch small paper --device "$DEVICE" --iters "$STEP_ITERS"
 step step-fp32 $PY benchmarks/train.py --arch paper --device "$DEVICE" --iters "$STEP_ITERS" --precision fp32
 step step-compile $PY benchmarks/train.py --arch paper --device "$DEVICE" --iters "$STEP_ITERS" --compile
 step small-run preset_run small "${SMALL_ITERS:-1000}"
 step paper-run preset_run paper "$ITERS"
-if [[ " $STEPS " != *" warp "* ]]; then
-  :
-elif $PY -c "import mujoco_warp" 2>/dev/null; then
-  warp_dev=$DEVICE; [ "$DEVICE" = cuda ] && warp_dev=cuda:0
-  if [ "$DEVICE" = cpu ]; then worlds=${WARP_WORLDS:-4 16} episodes=${WARP_EPISODES:-32}  # Warp's CPU device: slow
-  else worlds=${WARP_WORLDS:-64 512 4096} episodes=${WARP_EPISODES:-4096}; fi
-  # shellcheck disable=SC2086
-  step warp $PY benchmarks/warp_backend.py --worlds $worlds --episodes "$episodes" --render cpu warp --device "$warp_dev"
-else
-  echo "== warp: skipped (mujoco_warp does not import: pip install '.[gpu]')"
-fi
+step warp warp_run
 echo "gpu.sh: $failed step(s) failed; logs in $OUT"
 exit "$failed"
