@@ -1,7 +1,8 @@
 """Does grasp training leave the coin-flip plateau early, on every seed? Prints one row per size.
 
     $ .venv/bin/python benchmarks/plateau.py --data data --sizes 1000 5000 35000 --seeds 10 \\
-          --iters 2000 [--no-head-norm --lr 0.0002] [--warmup 200] [--arch small] [--augment] [--ema 0.99] [--whole]
+          --iters 2000 [--no-head-norm --lr 0.0002] [--warmup 200] [--arch small] [--augment] [--ema 0.99] \\
+          [--bn-refresh 20] [--whole]
 
 Each run is ``train-mtl``'s own ``run`` on N training grasps (fold and seed = the run's
 index), stopped after the first 10% of an ``--iters`` schedule: warm-up and learning-rate
@@ -108,6 +109,9 @@ def main() -> None:
                    help="BatchNorm1d in the heads' hidden layers (default: the preset's recipe)")
     p.add_argument("--ema", type=float, default=None,
                    help="evaluate an average of the weights with this decay (train-mtl --ema)")
+    p.add_argument("--bn-refresh", type=int, default=None,
+                   help="re-estimate BatchNorm averages over this many training batches before evaluating "
+                        "(train-mtl --bn-refresh; default: the preset's recipe)")
     p.add_argument("--augment", action="store_true",
                    help="train on the top-down view's eight exact symmetries (train-mtl --augment)")
     p.add_argument("--val-share", type=float, default=0.1,
@@ -122,8 +126,9 @@ def main() -> None:
     a = p.parse_args()
     patches = load_task(a.data, "grasp", "test", ["patch"])["patch"][:512]
     first = max(1, a.iters // 10)
-    extra = {k: v for k, v in (("lr", a.lr), ("warmup", a.warmup), ("optimizer", a.optimizer), ("ema", a.ema))
-             if v is not None}
+    given = (("lr", a.lr), ("warmup", a.warmup), ("optimizer", a.optimizer), ("ema", a.ema),
+             ("bn_refresh", a.bn_refresh))
+    extra = {k: v for k, v in given if v is not None}
     if a.head_norm is not None:
         extra["head_norm"] = a.head_norm
     if a.augment:

@@ -35,12 +35,13 @@ OPTIMIZERS = ("rmsprop", "adam")
 PRECISIONS = ("auto", "fp32", "bf16")
 FOLD_SALT = 7919  # folds draw from their own stream, independent of --seed
 RARE_SALT = 104729  # the paper's class regime draws its successes from its own stream
+BN_SALT = 15485863  # the batches that re-estimate BatchNorm averages (--bn-refresh) draw from their own stream
 VAL_SALT = b"pushgrasp-validation:"  # hashed with an object's id: is it held out for validation?
 
 
-RECIPES = {  # per preset, what --lr and --head-norm default to (docs/results.md, "Leaving the plateau")
-    "small": {"lr": 0.002, "head_norm": True},
-    "paper": {"lr": 0.002, "head_norm": True},
+RECIPES = {  # per preset, what --lr, --head-norm and --bn-refresh default to (docs/results.md, "Leaving the plateau")
+    "small": {"lr": 0.002, "head_norm": True, "bn_refresh": 0},
+    "paper": {"lr": 0.002, "head_norm": True, "bn_refresh": 0},
 }
 
 
@@ -101,6 +102,13 @@ class TrainConfig:
     min(ema, (1 + n) / (10 + n)) over the first n updates so the start's random weights fade
     fast (not in the paper; docs/results.md, "Leaving the plateau"). Training itself is
     unchanged. 0: off, the weights as trained."""
+    bn_refresh: int | None = None
+    """Before each evaluation, and so before each checkpoint is written, re-estimate every
+    BatchNorm layer's averages over this many training batches (of every task, dropout off,
+    the weights fixed) instead of using the running averages gathered in training (not in the
+    paper; docs/results.md, "The `paper` preset's start": stale running averages of conv1 can
+    hold a model at the coin flip). Training itself is unchanged. 0: the running averages.
+    None: the preset's recipe (RECIPES)."""
     head_norm: bool | None = None
     """BatchNorm1d after each hidden fc layer of the heads (not in the paper). Without it the
     heads' ReLUs die in the first optimiser steps and a run can stay at the coin-flip loss
@@ -149,6 +157,8 @@ class TrainConfig:
             raise ValueError(f"--optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}")
         if self.warmup < 0:
             raise ValueError(f"--warmup must be >= 0, got {self.warmup}")
+        if self.bn_refresh < 0:
+            raise ValueError(f"--bn-refresh must be >= 0, got {self.bn_refresh}")
         if not 0 <= self.ema < 1:
             raise ValueError(f"--ema must be in [0, 1), got {self.ema}")
         if self.precision not in PRECISIONS:
@@ -526,6 +536,35 @@ class WeightAverage:
         self.updates = state["updates"]
 
 
+def refreshed(cfg: TrainConfig, net, dev: dict, it: int, device, precision: str):
+    """A one-process copy of ``net`` whose BatchNorm averages are the plain mean of the
+    statistics of ``cfg.bn_refresh`` training batches (``dev``: task -> device tensors), each
+    of ``cfg.batch`` distinct rows of every task, passed as training passes them (one tower
+    pass over every task's images) with dropout off; drawn from a stream of their own keyed by
+    the seed and iteration ``it``, so training's batches are untouched. Weights are unchanged."""
+    import torch
+
+    from pushgrasp.learn.model import MultiTaskNet
+
+    with torch.random.fork_rng(devices=[]):  # its initial weights, overwritten next, must not move training's stream
+        copy = MultiTaskNet(net.preset, net.tasks, head_norm=net.head_norm, modality=net.modality)
+    copy.load_state_dict(net.state_dict())  # a GlobalBatchNorm's state loads into a plain BatchNorm
+    copy = for_device(copy, device).train()
+    for m in copy.modules():
+        if isinstance(m, torch.nn.Dropout):
+            m.eval()
+        elif isinstance(m, torch.nn.modules.batchnorm._BatchNorm):
+            m.reset_running_stats()
+            m.momentum = None  # a cumulative average over the batches passed
+    rng = np.random.default_rng([BN_SALT, cfg.seed, it])
+    with torch.no_grad(), autocast(device, precision):
+        for _ in range(cfg.bn_refresh):
+            b = {t: _batch(a, rng.permutation(len(next(iter(a.values()))))[:cfg.batch], t, None)
+                 for t, a in dev.items()}
+            joint_losses(copy, b, device)
+    return copy.eval()
+
+
 def resolved_precision(precision: str, device) -> str:
     """fp32 or bf16: what ``precision`` (PRECISIONS) means on ``device``."""
     import torch
@@ -626,7 +665,7 @@ class _Log:
 NOT_RESULT_FIELDS = ("out", "threads", "device", "overwrite", "compile")  # what a run's result does not depend on
 # Fields added after runs of record were made, with the value those runs had: a run at that
 # value is the run it was before, so its folder resumes and its sweep key does not change.
-ADDED_FIELDS = {"modality": "rgb", "precision": "auto", "ema": 0.0}
+ADDED_FIELDS = {"modality": "rgb", "precision": "auto", "ema": 0.0, "bn_refresh": 0}
 STATE = "state.pt"  # the full training state at the last evaluation, while a run is unfinished
 RUN_OUTPUTS = ("config.json", "metrics.csv", "metrics.json", "model*.safetensors", "tensorboard", STATE)
 
@@ -791,7 +830,8 @@ def run(cfg: TrainConfig) -> dict:
             if avg:
                 avg.update(net)
             if ranks.main and (it % cfg.eval_every == 0 or it == cfg.iters):
-                figures = _evaluation(cfg, out, shown, norm, test, val, selected, it, device)
+                judged = refreshed(cfg, shown, dev, it, device, precision) if cfg.bn_refresh else shown
+                figures = _evaluation(cfg, out, judged, norm, test, val, selected, it, device)
                 row |= figures | {"seconds": time.perf_counter() - start}
                 log.write(row)
                 _save_state(out, it, net, opt, sched, rng, {"selected": selected, "figures": figures,
@@ -805,6 +845,8 @@ def run(cfg: TrainConfig) -> dict:
     if not ranks.main:
         return {}
     seconds = time.perf_counter() - start
+    if cfg.bn_refresh:  # the last evaluation's averages (the same batches again)
+        shown = refreshed(cfg, shown, dev, cfg.iters, device, precision)
     checkpoint.save(out / checkpoint.CHECKPOINT, shown, norm,
                     extra={"counts": cfg.counts, "iters": cfg.iters, "seconds": seconds})
     final = figures | ceiling | {"iterations": cfg.iters, "seconds": seconds, "selected": selected,

@@ -419,6 +419,42 @@ def test_weight_average_follows_its_ramped_decay():
     assert not any(p.requires_grad for p in avg.net.parameters()) and not avg.net.training
 
 
+def test_bn_refresh_re_estimates_the_averages_and_leaves_training_as_it_was(data, tmp_path):
+    """With --bn-refresh the losses of every iteration are those of the same run without it;
+    the saved weights are the same, and the saved BatchNorm averages are those of the training
+    rows themselves (one batch holding every row: conv1's mean over them)."""
+    import torch
+    from safetensors.torch import load_file
+
+    from pushgrasp.learn.checkpoint import load
+    from pushgrasp.learn.model import to_tensor
+    from pushgrasp.learn.train import load_training_data
+
+    args = ["--data", str(data), "--n-grasp", "6", "--n-push", "4", "--iters", "4", "--batch", "6",
+            "--eval-every", "2", "--threads", "1"]
+    assert train([*args, "--out", str(tmp_path / "plain")]) == 0
+    assert train([*args, "--bn-refresh", "1", "--out", str(tmp_path / "fresh")]) == 0
+    plain, fresh = ([r for r in csv.DictReader(open(tmp_path / d / "metrics.csv"))] for d in ("plain", "fresh"))
+    for a, b in zip(plain, fresh, strict=True):
+        assert [a[k] for k in ("loss", "loss_grasp", "loss_push")] == [b[k] for k in ("loss", "loss_grasp", "loss_push")]
+    assert [a["push_mse"] for a in plain] != [b["push_mse"] for b in fresh]
+    w = {d: load_file(str(tmp_path / d / "model.safetensors")) for d in ("plain", "fresh")}
+    for k in w["plain"]:
+        if "running" not in k and "num_batches" not in k:
+            assert torch.equal(w["plain"][k], w["fresh"][k]), k
+    # the one refresh batch: all 6 grasp patches and both images of all 4 pushes, one tower pass
+    cfg = TrainConfig(data=(str(data),), out="", n_grasp=6, n_push=4)
+    train_rows, _, _ = load_training_data(cfg)
+    images = np.concatenate([train_rows["grasp"]["images"], train_rows["push"]["begin"], train_rows["push"]["end"]])
+    net, _ = load(tmp_path / "fresh")
+    with torch.no_grad():
+        conv1 = net.tower[0](to_tensor(images, "cpu"))
+    torch.testing.assert_close(net.tower[1].running_mean, conv1.mean(dim=(0, 2, 3)), atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(net.tower[1].running_var, conv1.var(dim=(0, 2, 3)), atol=1e-5, rtol=1e-4)
+    assert json.loads((tmp_path / "fresh" / "config.json").read_text())["bn_refresh"] == 1
+    assert train(["--data", str(data), "--n-grasp", "4", "--bn-refresh", "-1", "--out", str(tmp_path / "bad")]) == 2
+
+
 def test_bad_ema_is_an_error(data, tmp_path, capsys):
     assert train(["--data", str(data), "--n-grasp", "4", "--ema", "1", "--out", str(tmp_path)]) == 2
     assert "--ema" in capsys.readouterr().err

@@ -49,7 +49,7 @@ def test_dropout_changes_only_the_statistics_after_it():
     on = s.bn_layers(s.re_estimated(net, rows, batches=1, dropout=True))
     off = s.bn_layers(s.re_estimated(net, rows, batches=1, dropout=False))
     # the tower's three and the head's first come before any dropout; the head's second after one
-    for a, b in zip(on[:4], off[:4]):
+    for a, b in zip(on[:4], off[:4], strict=True):
         assert torch.allclose(a.running_var, b.running_var, rtol=1e-5)
     assert not torch.allclose(on[4].running_var, off[4].running_var, rtol=1e-2)
 
