@@ -6,7 +6,8 @@
 Each iteration draws a batch of 128 per active task; the loss is the sum of the paper's
 task losses (sigmoid cross-entropy on the attempted angle, Euclidean for push and poke),
 one backward pass, RMSProp (lr 0.002, momentum 0.9, decay 0.9), lr x0.1 every 5000
-iterations; each preset's recipe (RECIPES) adds BatchNorm1d to the heads' hidden layers.
+iterations; each preset's recipe (RECIPES) adds BatchNorm1d to the heads' hidden layers, and
+the `paper` preset's evaluates with BatchNorm averages re-estimated on training batches.
 With --val-share, held-out training objects choose each task's reported iteration. Push
 targets are the action in the push window's frame (table axes, origin at the window
 centre), and push and poke targets are normalised by training-set statistics stored in the
@@ -41,7 +42,7 @@ VAL_SALT = b"pushgrasp-validation:"  # hashed with an object's id: is it held ou
 
 RECIPES = {  # per preset, what --lr, --head-norm and --bn-refresh default to (docs/results.md, "Leaving the plateau")
     "small": {"lr": 0.002, "head_norm": True, "bn_refresh": 0},
-    "paper": {"lr": 0.002, "head_norm": True, "bn_refresh": 0},
+    "paper": {"lr": 0.002, "head_norm": True, "bn_refresh": 20},  # ... and "The `paper` preset's start"
 }
 
 
@@ -108,7 +109,7 @@ class TrainConfig:
     the weights fixed) instead of using the running averages gathered in training (not in the
     paper; docs/results.md, "The `paper` preset's start": stale running averages of conv1 can
     hold a model at the coin flip). Training itself is unchanged. 0: the running averages.
-    None: the preset's recipe (RECIPES)."""
+    None: the preset's recipe (RECIPES: 20 for ``paper``, 0 for ``small``)."""
     head_norm: bool | None = None
     """BatchNorm1d after each hidden fc layer of the heads (not in the paper). Without it the
     heads' ReLUs die in the first optimiser steps and a run can stay at the coin-flip loss
