@@ -42,17 +42,12 @@ def re_estimated(net, train: dict, batches: int, dropout: bool, seed: int = 0):
     import torch
 
     from pushgrasp.learn.model import to_tensor
+    from pushgrasp.learn.train import for_re_estimation
 
-    net = copy.deepcopy(net)
-    net.train()
-    for m in net.modules():
-        if isinstance(m, torch.nn.Dropout) and not dropout:
-            m.eval()
-    for m in bn_layers(net):
-        m.reset_running_stats()
-        m.momentum = None  # cumulative average over the batches seen
+    net = for_re_estimation(copy.deepcopy(net), dropout)
     rng = np.random.default_rng(seed)
-    with torch.no_grad():
+    with torch.no_grad(), torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)  # dropout's masks, when on: the same reading every time
         for _ in range(batches):
             idx = np.sort(rng.choice(len(train["images"]), size=128, replace=False))
             net.grasp(to_tensor(train["images"][idx], "cpu"))
@@ -75,7 +70,7 @@ def figures(net, val: dict, test: dict) -> tuple[float, float, float]:
     from pushgrasp.learn.model import to_tensor
     from pushgrasp.learn.train import roc_auc
 
-    def auc(d):
+    def auc(d):  # not train.evaluate: its batches of 512 would change what each batch's own statistics are
         picked = []
         with torch.no_grad():
             for i in range(0, len(d["images"]), 128):

@@ -537,6 +537,21 @@ class WeightAverage:
         self.updates = state["updates"]
 
 
+def for_re_estimation(net, dropout: bool = False):
+    """``net`` (in place) in training mode with every BatchNorm average emptied and set to
+    become the plain mean of the batches passed next, dropout on only when ``dropout``."""
+    import torch
+
+    net.train()
+    for m in net.modules():
+        if isinstance(m, torch.nn.Dropout) and not dropout:
+            m.eval()
+        elif isinstance(m, torch.nn.modules.batchnorm._BatchNorm):
+            m.reset_running_stats()
+            m.momentum = None  # a cumulative average over the batches passed
+    return net
+
+
 def refreshed(cfg: TrainConfig, net, dev: dict, it: int, device, precision: str):
     """A one-process copy of ``net`` whose BatchNorm averages are the plain mean of the
     statistics of ``cfg.bn_refresh`` training batches (``dev``: task -> device tensors), each
@@ -550,13 +565,7 @@ def refreshed(cfg: TrainConfig, net, dev: dict, it: int, device, precision: str)
     with torch.random.fork_rng(devices=[]):  # its initial weights, overwritten next, must not move training's stream
         copy = MultiTaskNet(net.preset, net.tasks, head_norm=net.head_norm, modality=net.modality)
     copy.load_state_dict(net.state_dict())  # a GlobalBatchNorm's state loads into a plain BatchNorm
-    copy = for_device(copy, device).train()
-    for m in copy.modules():
-        if isinstance(m, torch.nn.Dropout):
-            m.eval()
-        elif isinstance(m, torch.nn.modules.batchnorm._BatchNorm):
-            m.reset_running_stats()
-            m.momentum = None  # a cumulative average over the batches passed
+    copy = for_re_estimation(for_device(copy, device))
     rng = np.random.default_rng([BN_SALT, cfg.seed, it])
     with torch.no_grad(), autocast(device, precision):
         for _ in range(cfg.bn_refresh):
@@ -823,6 +832,7 @@ def run(cfg: TrainConfig) -> dict:
     figures = progress.get("figures", {})
     log = _Log(out, bool(val), resumed_at=done) if ranks.main else None
     start = time.perf_counter() - progress.get("seconds", 0.0)
+    judged = shown  # what the last evaluation scored: with --bn-refresh, shown with re-estimated averages
     bar = tqdm(range(done + 1, cfg.iters + 1), desc="train-mtl", unit="it", initial=done, total=cfg.iters,
                mininterval=0.1 if sys.stderr.isatty() else 30, disable=not ranks.main)
     try:
@@ -846,9 +856,9 @@ def run(cfg: TrainConfig) -> dict:
     if not ranks.main:
         return {}
     seconds = time.perf_counter() - start
-    if cfg.bn_refresh:  # the last evaluation's averages (the same batches again)
-        shown = refreshed(cfg, shown, dev, cfg.iters, device, precision)
-    checkpoint.save(out / checkpoint.CHECKPOINT, shown, norm,
+    if cfg.bn_refresh and judged is shown:  # resumed after its last evaluation, so none ran here
+        judged = refreshed(cfg, shown, dev, cfg.iters, device, precision)
+    checkpoint.save(out / checkpoint.CHECKPOINT, judged, norm,
                     extra={"counts": cfg.counts, "iters": cfg.iters, "seconds": seconds})
     final = figures | ceiling | {"iterations": cfg.iters, "seconds": seconds, "selected": selected,
                                  **{f"{name}_counts": {t: len(next(iter(a.values()))) for t, a in split.items()}

@@ -377,6 +377,17 @@ def test_precision_auto_is_fp32_on_a_cpu_and_bf16_autocast_trains_there_too(data
     assert resolved == {"auto": "fp32", "fp32": "fp32", "bf16": "bf16"}
 
 
+def _with_and_without(args: list[str], option: list[str], tmp_path) -> tuple[list[dict], list[dict]]:
+    """metrics.csv rows of a run of ``args`` (in tmp_path/plain) and of the same run with
+    ``option`` (tmp_path/with), after checking that every iteration's losses are the same."""
+    assert train([*args, "--out", str(tmp_path / "plain")]) == 0
+    assert train([*args, *option, "--out", str(tmp_path / "with")]) == 0
+    plain, other = ([r for r in csv.DictReader(open(tmp_path / d / "metrics.csv"))] for d in ("plain", "with"))
+    for a, b in zip(plain, other, strict=True):
+        assert [a[k] for k in ("loss", "loss_grasp", "loss_push")] == [b[k] for k in ("loss", "loss_grasp", "loss_push")]
+    return plain, other
+
+
 def test_ema_evaluates_an_average_of_the_weights_and_leaves_training_as_it_was(data, tmp_path):
     """With --ema the losses of every iteration are those of the same run without it (training
     is unchanged); the figures and the saved weights are the average's."""
@@ -384,15 +395,11 @@ def test_ema_evaluates_an_average_of_the_weights_and_leaves_training_as_it_was(d
 
     args = ["--data", str(data), "--n-grasp", "6", "--n-push", "4", "--iters", "6", "--batch", "4",
             "--eval-every", "2", "--threads", "1"]
-    assert train([*args, "--out", str(tmp_path / "plain")]) == 0
-    assert train([*args, "--ema", "0.9", "--out", str(tmp_path / "ema")]) == 0
-    plain, ema = ([r for r in csv.DictReader(open(tmp_path / d / "metrics.csv"))] for d in ("plain", "ema"))
-    for a, b in zip(plain, ema, strict=True):
-        assert [a[k] for k in ("loss", "loss_grasp", "loss_push")] == [b[k] for k in ("loss", "loss_grasp", "loss_push")]
+    plain, ema = _with_and_without(args, ["--ema", "0.9"], tmp_path)
     assert [a["push_mse"] for a in plain] != [b["push_mse"] for b in ema]
-    w = {d: load_file(str(tmp_path / d / "model.safetensors")) for d in ("plain", "ema")}
-    assert any(not np.array_equal(w["plain"][k], w["ema"][k]) for k in w["plain"])
-    assert json.loads((tmp_path / "ema" / "config.json").read_text())["ema"] == 0.9
+    w = {d: load_file(str(tmp_path / d / "model.safetensors")) for d in ("plain", "with")}
+    assert any(not np.array_equal(w["plain"][k], w["with"][k]) for k in w["plain"])
+    assert json.loads((tmp_path / "with" / "config.json").read_text())["ema"] == 0.9
 
 
 def test_weight_average_follows_its_ramped_decay():
@@ -432,26 +439,22 @@ def test_bn_refresh_re_estimates_the_averages_and_leaves_training_as_it_was(data
 
     args = ["--data", str(data), "--n-grasp", "6", "--n-push", "4", "--iters", "4", "--batch", "6",
             "--eval-every", "2", "--threads", "1"]
-    assert train([*args, "--out", str(tmp_path / "plain")]) == 0
-    assert train([*args, "--bn-refresh", "1", "--out", str(tmp_path / "fresh")]) == 0
-    plain, fresh = ([r for r in csv.DictReader(open(tmp_path / d / "metrics.csv"))] for d in ("plain", "fresh"))
-    for a, b in zip(plain, fresh, strict=True):
-        assert [a[k] for k in ("loss", "loss_grasp", "loss_push")] == [b[k] for k in ("loss", "loss_grasp", "loss_push")]
+    plain, fresh = _with_and_without(args, ["--bn-refresh", "1"], tmp_path)
     assert [a["push_mse"] for a in plain] != [b["push_mse"] for b in fresh]
-    w = {d: load_file(str(tmp_path / d / "model.safetensors")) for d in ("plain", "fresh")}
+    w = {d: load_file(str(tmp_path / d / "model.safetensors")) for d in ("plain", "with")}
     for k in w["plain"]:
         if "running" not in k and "num_batches" not in k:
-            assert torch.equal(w["plain"][k], w["fresh"][k]), k
+            assert torch.equal(w["plain"][k], w["with"][k]), k
     # the one refresh batch: all 6 grasp patches and both images of all 4 pushes, one tower pass
     cfg = TrainConfig(data=(str(data),), out="", n_grasp=6, n_push=4)
     train_rows, _, _ = load_training_data(cfg)
     images = np.concatenate([train_rows["grasp"]["images"], train_rows["push"]["begin"], train_rows["push"]["end"]])
-    net, _ = load(tmp_path / "fresh")
+    net, _ = load(tmp_path / "with")
     with torch.no_grad():
         conv1 = net.tower[0](to_tensor(images, "cpu"))
     torch.testing.assert_close(net.tower[1].running_mean, conv1.mean(dim=(0, 2, 3)), atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(net.tower[1].running_var, conv1.var(dim=(0, 2, 3)), atol=1e-5, rtol=1e-4)
-    assert json.loads((tmp_path / "fresh" / "config.json").read_text())["bn_refresh"] == 1
+    assert json.loads((tmp_path / "with" / "config.json").read_text())["bn_refresh"] == 1
     assert train(["--data", str(data), "--n-grasp", "4", "--bn-refresh", "-1", "--out", str(tmp_path / "bad")]) == 2
 
 
