@@ -571,9 +571,17 @@ def main(argv: list[str] | None = None) -> int:
     rate = f", success {s['success_rate']:.1%}" if s["success_rate"] is not None else ""
     eps = f"{s['episodes_per_second']:.1f} episodes/s" if s["episodes_per_second"] else "nothing left to run"
     print(f"collect {s['task']}/{s['split']}: {s['written']} of {s['episodes']} episodes written{rate}; "
-          f"discarded {sum(s['discarded'].values())} {s['discarded'] or ''}; {s['wall_seconds']:.1f} s, {eps}"
+          f"discarded {_discarded(s['discarded'])}; {s['wall_seconds']:.1f} s, {eps}"
           f" -> {Path(cfg.out) / summary_name(cfg.task, cfg.split)}")
     return 0
+
+
+def _discarded(reasons: dict) -> str:
+    """'0', or the count and its reasons: '3 (diverged 2, no contact 1)'."""
+    total = sum(reasons.values())
+    if not total:
+        return "0"
+    return f"{total} (" + ", ".join(f"{why} {n}" for why, n in sorted(reasons.items(), key=lambda kv: -kv[1])) + ")"
 
 
 if __name__ == "__main__":

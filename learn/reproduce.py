@@ -358,9 +358,9 @@ def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
     print(f"reproduce: {len(rows)} points x folds on {unique} runs; {unique - len(todo)} already done, "
           f"{len(todo)} to train -> {out}", file=sys.stderr)
     jobs = [(key, cfg, version) for key, cfg in todo.items()][:stop_after]
-    bar = tqdm(total=len(jobs), desc="reproduce", unit="run", mininterval=0 if sys.stderr.isatty() else 60)
     with cached(), connection(sweep.backend, sweep.workers, sweep.address):
         check_sizes(rows)
+        bar = tqdm(total=len(jobs), desc="reproduce", unit="run", mininterval=0 if sys.stderr.isatty() else 60)
         workers = min(sweep.workers, max(1, len(jobs)))
         resources = job_resources(sweep.backend, sweep.device, sweep.threads)
         for key in run_jobs(_train, jobs, workers, sweep.backend, sweep.address, resources=resources):
@@ -575,13 +575,15 @@ def main(argv: list[str] | None = None) -> int:
                    help="write runs.csv, summary.json and the figures from the runs finished so far; train nothing")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    from pushgrasp.dataset.reader import DatasetError
+    from pushgrasp.dataset.reader import DatasetError, cached
 
     try:
         sweep = build(Sweep, a)
         if a.plan:
             rows = plan(sweep)
             print_plan(sweep, rows)
+            with cached():
+                check_sizes(rows)  # a plan the data cannot serve says so, as the sweep would at its start
             return 0
         table = write_results(sweep, plan(sweep)) if a.summarise else execute(sweep)
     except (ValueError, FileNotFoundError, DatasetError) as err:

@@ -412,3 +412,9 @@ def test_a_worker_keeps_every_workcell_of_a_set_larger_than_the_fixed_bound(tmp_
     assert len(cli._WORKER["objects"]) == n and cli._WORKER["cells"].size == n
     cli._init_worker(str(tmp_path), "train", "grasp", keep_workcells=5, processes=2)
     assert cli._WORKER["cells"].size == 5
+
+
+def test_summary_line_names_each_discard_reason_once():
+    from pushgrasp.collect.cli import _discarded
+    assert _discarded({}) == "0"
+    assert _discarded({"no contact": 1, "diverged": 2}) == "3 (diverged 2, no contact 1)"

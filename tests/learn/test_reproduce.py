@@ -131,6 +131,11 @@ def test_bad_sweeps_are_refused(data, tmp_path, capsys):
     assert R.main(["fig5", "--data", str(data), "--out", str(tmp_path / "q")]) == 2
     assert "asks for more grasp examples" in capsys.readouterr().err
     assert not list((tmp_path / "q").glob("runs/*/metrics.json"))
+    # --plan lists the runs, then says the data cannot serve them, as the sweep would
+    assert R.main(["fig5", "--data", str(data), "--out", str(tmp_path / "q"), "--plan"]) == 2
+    out = capsys.readouterr()
+    assert "to train" in out.out and "asks for more grasp examples" in out.err
+    assert R.main(["fig5", "--data", str(data), "--out", str(tmp_path / "s"), "--preset", "smoke", "--plan"]) == 0
     assert R.main(["fig7", "--data", str(data), "--out", str(tmp_path / "c"), "--task", "push",
                    "--condition", "50% grasp + 50% push"]) == 2  # the push family's label is '50% push + ...'
     assert "50% push + 50% grasp" in capsys.readouterr().err
