@@ -581,7 +581,7 @@ def _discarded(reasons: dict) -> str:
     total = sum(reasons.values())
     if not total:
         return "0"
-    return f"{total} (" + ", ".join(f"{why} {n}" for why, n in sorted(reasons.items(), key=lambda kv: -kv[1])) + ")"
+    return f"{total} (" + ", ".join(f"{why} {n}" for why, n in collections.Counter(reasons).most_common()) + ")"
 
 
 if __name__ == "__main__":
