@@ -29,7 +29,7 @@ def _panels(summary: dict, figure: str):
 
     pts = [p for p in summary["points"] if p["figure"] == figure]
     tasks = [t for t in ("grasp", "push") if any(p["task"] == t for p in pts)]
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 4.0), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 4.6), squeeze=False)
     return plt, fig, {t: (ax, [p for p in pts if p["task"] == t]) for t, ax in zip(tasks, axes[0], strict=True)}
 
 
@@ -40,8 +40,18 @@ def _finish(plt, fig, summary: dict, title: str, path: Path) -> None:
     # about 15 characters of 9-point text per inch: a one-panel figure gets its title on two lines
     fig.suptitle(textwrap.fill(text, width=int(15 * fig.get_figwidth())), fontsize=9)
     fig.tight_layout()
+    _save(plt, fig, path)
+
+
+def _save(plt, fig, path: Path) -> None:
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _legend(ax) -> None:
+    """The legend below the panel, outside it: inside, it hid the push panel's training-mean
+    line near the top whatever corner it took."""
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
 
 
 def fig5(summary: dict, path: Path) -> None:
@@ -63,7 +73,7 @@ def fig5(summary: dict, path: Path) -> None:
         ax.set_xlabel("total training examples")
         ax.set_ylabel(LABELS.get(pts[0]["metric"], pts[0]["metric"]))
         ax.set_title(task)
-        ax.legend(fontsize=8)
+        _legend(ax)
         ax.grid(alpha=0.3)
     _finish(plt, fig, summary, "Fig. 5: task-specific against multitask at equal total", path)
 
@@ -92,7 +102,7 @@ def fig6(summary: dict, path: Path) -> None:
         ax.set_xticks([0.25, 0.5, 0.75, 1.0])
         ax.set_ylabel(LABELS.get(pts[0]["metric"], pts[0]["metric"]))
         ax.set_title(task)
-        ax.legend(fontsize=8)
+        _legend(ax)
         ax.grid(alpha=0.3)
     _finish(plt, fig, summary, "Fig. 6: the data ratio", path)
 

@@ -332,3 +332,41 @@ def test_a_sweep_on_ray_trains_the_same_runs_as_locally(data, tmp_path):
     for run in (tmp_path / "local" / "runs").iterdir():
         a, b = (load_file(str(tmp_path / where / "runs" / run.name / "model.safetensors")) for where in ("local", "ray"))
         assert a.keys() == b.keys() and all(torch_equal(a[k], b[k]) for k in a)
+
+
+def _point(figure, task, total, condition, mean):
+    p = {"figure": figure, "task": task, "total": total, "condition": condition, "mean": mean,
+         "ci95": [mean - 0.04, mean + 0.04], "folds": [0, 1, 2], "metric": "push_mse" if task == "push" else "grasp_error"}
+    if task == "push":
+        p.update(push_mse_ceiling=0.39, push_mse_mean=0.98)
+    return p
+
+
+@pytest.mark.parametrize("totals", [(5000,), (1000, 2500, 5000, 10000)])
+def test_legends_hide_no_marker_or_line(monkeypatch, tmp_path, totals):
+    """In fig5 and fig6 no plotted point (means, error bars, the push references) lies under a
+    legend: the push panel's training mean sits near the top, where an inside legend went."""
+    from pushgrasp.learn import plots
+
+    figures = []
+    monkeypatch.setattr(plots, "_save", lambda plt, fig, path: figures.append(fig))
+    points = []
+    for task in ("grasp", "push"):
+        for total in totals:
+            points += [_point("fig5", task, total, "task-specific", 0.6), _point("fig5", task, total, "50% grasp + 50% push", 0.62)]
+            points += [_point("fig6", task, total, f"r = {r}", 0.6 + 0.01 * i) for i, r in enumerate((0.25, 0.5, 0.75, 1.0))]
+    summary = {"preset": "quick", "regime": "collected", "points": points}
+    plots.fig5(summary, tmp_path / "fig5.png")
+    plots.fig6(summary, tmp_path / "fig6.png")
+    assert len(figures) == 2
+    checked = 0
+    for fig in figures:
+        fig.canvas.draw()
+        for ax in fig.axes:
+            box = ax.get_legend().get_window_extent()
+            for line in ax.lines:
+                xy = line.get_transform().transform(line.get_xydata())
+                inside = (xy[:, 0] > box.x0) & (xy[:, 0] < box.x1) & (xy[:, 1] > box.y0) & (xy[:, 1] < box.y1)
+                assert not inside.any(), (ax.get_title(), line.get_label())
+                checked += len(xy)
+    assert checked > 0
