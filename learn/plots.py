@@ -49,8 +49,8 @@ def _save(plt, fig, path: Path) -> None:
 
 
 def _legend(ax) -> None:
-    """The legend below the panel, outside it: inside, it hid the push panel's training-mean
-    line near the top whatever corner it took."""
+    """The legend below the panel, outside it: inside, it hid part of the push panel's
+    reference lines, which run along the panel's top (training mean) and bottom (ceiling)."""
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
 
 
