@@ -366,7 +366,6 @@ def test_legends_hide_no_marker_or_line(monkeypatch, tmp_path, totals):
             box = ax.get_legend().get_window_extent()
             for line in ax.lines:
                 xy = line.get_transform().transform(line.get_xydata())
-                inside = (xy[:, 0] > box.x0) & (xy[:, 0] < box.x1) & (xy[:, 1] > box.y0) & (xy[:, 1] < box.y1)
-                assert not inside.any(), (ax.get_title(), line.get_label())
+                assert box.count_contains(xy) == 0, (ax.get_title(), line.get_label())
                 checked += len(xy)
     assert checked > 0
