@@ -21,7 +21,8 @@ def _yerr(points: list[dict]) -> list[list[float]]:
     return [lo, hi]
 
 
-def _panels(summary: dict, figure: str):
+def _panels(summary: dict, figure: str, height: float = 4.6):
+    """One panel a task; 4.6 inches tall leaves room for a legend below the axes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -29,7 +30,7 @@ def _panels(summary: dict, figure: str):
 
     pts = [p for p in summary["points"] if p["figure"] == figure]
     tasks = [t for t in ("grasp", "push") if any(p["task"] == t for p in pts)]
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), 4.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks), height), squeeze=False)
     return plt, fig, {t: (ax, [p for p in pts if p["task"] == t]) for t, ax in zip(tasks, axes[0], strict=True)}
 
 
@@ -44,7 +45,7 @@ def _finish(plt, fig, summary: dict, title: str, path: Path) -> None:
 
 
 def _save(plt, fig, path: Path) -> None:
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight", pad_inches=0.1)  # the legend below the axes included, no margin past it
     plt.close(fig)
 
 
@@ -79,14 +80,15 @@ def fig5(summary: dict, path: Path) -> None:
 
 
 def _push_references(ax, pts: list[dict], x) -> None:
-    """Thin grey lines at the push ceilings (docs/results.md): the regression on the true
-    motion, and the training mean."""
-    for key, style, label in (("push_mse_ceiling", ":", "ceiling: regression on true motion"),
-                              ("push_mse_mean", "-.", "training mean")):
+    """Thin lines at the push ceilings (docs/results.md): the regression on the true motion
+    (green), and the training mean (grey). At a single total each is only its bar marker, so
+    the colour, not the line style, tells them apart."""
+    for key, style, color, label in (("push_mse_ceiling", ":", "C2", "ceiling: regression on true motion"),
+                                     ("push_mse_mean", "-.", "0.5", "training mean")):
         ref = sorted((p for p in pts if key in p and p["condition"] in ("task-specific", "r = 1", "100% push")),
                      key=x)
         if ref:
-            ax.plot([x(p) for p in ref], [p[key] for p in ref], style, color="0.5", lw=1, marker="_", ms=14,
+            ax.plot([x(p) for p in ref], [p[key] for p in ref], style, color=color, lw=1, marker="_", ms=14,
                     label=label)
 
 
@@ -109,7 +111,7 @@ def fig6(summary: dict, path: Path) -> None:
 
 def fig7(summary: dict, path: Path) -> None:
     """Bars for the three-task mixes at one total."""
-    plt, fig, panels = _panels(summary, "fig7")
+    plt, fig, panels = _panels(summary, "fig7", height=4.0)  # no legend below
     for task, (ax, pts) in panels.items():
         ax.bar(range(len(pts)), [p["mean"] for p in pts], yerr=_yerr(pts), capsize=3,
                color=["0.6" if "+" not in p["condition"] else ("C0" if p["condition"].count("+") == 1 else "C1")

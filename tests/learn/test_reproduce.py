@@ -369,3 +369,19 @@ def test_legends_hide_no_marker_or_line(monkeypatch, tmp_path, totals):
                 assert box.count_contains(xy) == 0, (ax.get_title(), line.get_label())
                 checked += len(xy)
     assert checked > 0
+
+
+def test_push_references_differ_in_colour(monkeypatch, tmp_path):
+    """At one total each push reference is a lone bar marker, so its line style never shows:
+    the ceiling and the training mean must differ in colour to be told apart in the legend."""
+    from matplotlib.colors import to_rgba
+
+    from pushgrasp.learn import plots
+
+    figures = []
+    monkeypatch.setattr(plots, "_save", lambda plt, fig, path: figures.append(fig))
+    points = [_point("fig5", "push", 5000, c, 0.6) for c in ("task-specific", "50% grasp + 50% push")]
+    plots.fig5({"preset": "quick", "regime": "collected", "points": points}, tmp_path / "fig5.png")
+    lines = {line.get_label(): line for line in figures[0].axes[0].lines}
+    ceiling, mean = lines["ceiling: regression on true motion"], lines["training mean"]
+    assert to_rgba(ceiling.get_color()) != to_rgba(mean.get_color())
