@@ -36,7 +36,9 @@ def _panels(summary: dict, figure: str, height: float = 4.6):
 
 def _finish(plt, fig, summary: dict, title: str, path: Path) -> None:
     folds = max((len(p["folds"]) for p in summary["points"]), default=0)
-    text = (f"{title}  ({summary['preset']} preset, grasp classes {summary['regime']}, "
+    budget = summary.get("budget", 1.0)
+    text = (f"{title}  ({summary['preset']} preset" + (f", its budget x{budget:g}" if budget != 1 else "")
+            + f", grasp classes {summary['regime']}, "
             f"up to {folds} folds; bars: 95% interval)")
     # about 15 characters of 9-point text per inch: a one-panel figure gets its title on two lines
     fig.suptitle(textwrap.fill(text, width=int(15 * fig.get_figwidth())), fontsize=9)

@@ -214,6 +214,9 @@ class Sweep:
     ema: float = 0.0
     """Evaluate, choose and save every run's moving average of the weights with this decay
     (train-mtl --ema; not the presets' recipe). 0: off, and the runs are the sweeps' without it."""
+    budget: float = 1.0
+    """Every point's iteration budget times this (the conditions at one total still train alike):
+    whether a preset's budget is long enough. 1: the preset's, and the runs are the sweeps'."""
 
     def __post_init__(self):
         if "all" in self.figures:
@@ -229,6 +232,8 @@ class Sweep:
             raise ValueError(f"--folds must be >= 1, got {self.folds}")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
+        if not self.budget > 0:
+            raise ValueError(f"--budget must be > 0, got {self.budget}")
         if not self.task or any(t not in EVALUATED for t in self.task):
             raise ValueError(f"--task must be among {', '.join(EVALUATED)}, got {' '.join(self.task) or 'none'}")
         object.__setattr__(self, "task", tuple(t for t in EVALUATED if t in self.task))  # one order, no repeats
@@ -258,7 +263,7 @@ def train_config(sweep: Sweep, counts: dict[str, int], fold: int):
     p = PRESETS[sweep.preset]
     total = sum(counts.values())
     return TrainConfig(data=sweep.data, out="", n_grasp=counts["grasp"], n_push=counts["push"],
-                       n_poke=counts["poke"], arch=p.arch, iters=p.iterations(total), batch=p.batch,
+                       n_poke=counts["poke"], arch=p.arch, iters=max(1, round(p.iterations(total) * sweep.budget)), batch=p.batch,
                        eval_every=p.eval_every, seed=fold, fold=fold, threads=sweep.threads, device=sweep.device,
                        val_share=p.val_share, val_max=p.val_max, ema=sweep.ema,
                        grasp_success_share=REGIMES[sweep.regime] if counts["grasp"] else 0.0)
@@ -452,7 +457,7 @@ def summarise(sweep: Sweep, table: list[dict]) -> dict:
                     m: interval([folds[f][m] - base[f][m] for f in common]) for m in PAIRED_OTHER[task]
                     if m != metric and all(m in folds[f] and m in base[f] for f in common)}
         points_out.append(point)
-    return {"preset": sweep.preset, "regime": sweep.regime, "ema": sweep.ema,
+    return {"preset": sweep.preset, "regime": sweep.regime, "ema": sweep.ema, "budget": sweep.budget,
             "headline": {t: HEADLINE[(t, sweep.regime)] for t in sweep.task},
             "left_out": PRESETS[sweep.preset].left_out, "points": points_out, "verdicts": verdicts(points_out)}
 

@@ -71,6 +71,10 @@ def test_run_key_ignores_where_and_how_fast(data, tmp_path):
     averaged = R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path), preset="smoke", ema=0.99)
     assert R.train_config(averaged, {"grasp": 8, "push": 8, "poke": 0}, 0) == dataclasses.replace(cfg, ema=0.99)
     assert R.run_key(dataclasses.replace(cfg, ema=0.99), fp) != key
+    # --budget scales every point's iterations alike and makes runs of their own
+    longer = R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path), preset="smoke", budget=2)
+    assert R.train_config(longer, {"grasp": 8, "push": 8, "poke": 0}, 0) == dataclasses.replace(cfg, iters=2 * cfg.iters)
+    assert R.run_key(dataclasses.replace(cfg, iters=2 * cfg.iters), fp) != key
     keys = {(p.task, p.condition): k for p, fold, k, _ in R.plan(sweep) if p.total == 32}
     assert keys[("grasp", "50% grasp + 50% push")] == keys[("push", "50% grasp + 50% push")]  # trained once
     assert keys[("grasp", "task-specific")] != keys[("push", "task-specific")]
@@ -141,6 +145,8 @@ def test_bad_sweeps_are_refused(data, tmp_path, capsys):
     assert "50% push + 50% grasp" in capsys.readouterr().err
     assert R.main(["fig5", "--data", str(data), "--out", str(tmp_path / "e"), "--preset", "smoke", "--ema", "1"]) == 2
     assert "--ema" in capsys.readouterr().err
+    assert R.main(["fig5", "--data", str(data), "--out", str(tmp_path / "b"), "--preset", "smoke", "--budget", "0"]) == 2
+    assert "--budget must be > 0" in capsys.readouterr().err
 
 
 def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
