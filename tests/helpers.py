@@ -1,7 +1,9 @@
-"""Shared fixtures' builders: a plain box as an object entry, for tests with a known answer."""
+"""Shared fixtures' builders: a plain box as an object entry, for tests with a known answer;
+a benchmark script loaded as a module."""
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 from pathlib import Path
 
@@ -35,3 +37,12 @@ def job_with_a_bar(job):
     for _ in tqdm(range(3), file=sys.stderr):
         pass
     return job
+
+
+def benchmark_script(name: str):
+    """``benchmarks/NAME.py`` loaded as a module (the scripts are not part of the package)."""
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

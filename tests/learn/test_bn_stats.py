@@ -1,21 +1,14 @@
 """benchmarks/bn_stats.py: the BatchNorm statistics it scores a run's weights with."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import torch
 
 from pushgrasp.learn.model import MultiTaskNet, to_tensor
-
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "bn_stats.py"
+from tests.helpers import benchmark_script
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("bn_stats", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return benchmark_script("bn_stats")
 
 
 def _net_and_rows():
