@@ -50,7 +50,7 @@ def test_chosen_last_and_bound_read_from_the_run(tmp_path):
 
 def test_spearman_ranks_ties_and_constants():
     s = _script()
-    assert s.ranks([3.0, 1.0, 3.0]) == [2.5, 1.0, 2.5]
+    assert s.spearman([3.0, 1.0, 3.0], [2.0, 1.0, 2.0]) == pytest.approx(1.0)  # tied ranks alike
     assert s.spearman([1, 2, 3], [3, 2, 1]) == pytest.approx(-1.0)
     assert s.spearman([1, 1, 1], [1, 2, 3]) is None
 
