@@ -5,6 +5,7 @@ episode and label agreement.
     $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 1000 --seed 100 --set hold=0.04
     $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 1000 --seed 300 --against long --jitter 0.0005
     $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 150 --seed 100 --against long --timestep 0.004
+    $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 1000 --seed 200 --against long --sleep
 
 Each episode is drawn as `collect --task grasp` draws it (object, pose and the random grasp
 from episode_seed(seed, "grasp", i), training objects) and run with the long schedule; then
@@ -17,9 +18,11 @@ random direction: with both, the agreement is the labels' own noise floor, how o
 label flips when the grasp moves by a fraction of a patch pixel (2.1 mm). ``--timestep S``
 runs the second run's physics at S seconds a step instead of the scene's 2 ms (MuJoCo then
 softens any contact whose timeconst is below twice S, as it does for every model, unless
-``--no-refsafe`` turns that safeguard off and keeps every contact's own). Prints steps per
-episode, agreement with its Wilson interval, the disagreements by reason, and the wall time
-per episode.
+``--no-refsafe`` turns that safeguard off and keeps every contact's own). ``--sleep`` runs
+the second run with MuJoCo's sleeping on (the object, once at rest, is not simulated until
+the fingers touch it; ``Workcell(sleep=True)``). Prints steps per episode, agreement with its
+Wilson interval, the disagreements by reason, and the wall time and ``mj_step`` time per
+episode.
 """
 
 from __future__ import annotations
@@ -57,6 +60,7 @@ def main() -> None:
     p.add_argument("--timestep", type=float, default=None, help="s per physics step of the second run")
     p.add_argument("--no-refsafe", action="store_true",
                    help="the second run keeps contacts' timeconst below twice the step (MuJoCo's refsafe off)")
+    p.add_argument("--sleep", action="store_true", help="the second run with MuJoCo's sleeping on")
     a = p.parse_args()
     if a.timestep is not None and a.timestep <= 0:
         p.error(f"--timestep must be > 0, got {a.timestep}")
@@ -73,10 +77,11 @@ def main() -> None:
             parsed = float(value) if kind is type(None) else kind(value)
         other = dataclasses.replace(other, **{key: parsed})
     objects = load_objects(None).split("train")
-    cells = {"long": WorkcellCache(), "second": WorkcellCache()}
+    cells = {"long": WorkcellCache(), "second": WorkcellCache(sleep=a.sleep)}
     policy = make("grasp", "random")
     steps = {"long": [], "second": []}
     seconds = {"long": 0.0, "second": 0.0}
+    step_seconds = {"long": 0.0, "second": 0.0}
     agree, pairs = 0, collections.Counter()
     for i in tqdm(range(a.episodes), mininterval=10, file=sys.stderr):
         outcomes = {}
@@ -88,7 +93,7 @@ def main() -> None:
                 cell.model.opt.timestep = a.timestep  # the servo targets still change every 20 ms
             if name == "second" and a.no_refsafe:
                 cell.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_REFSAFE
-            n0, t0 = cell.n_steps, time.perf_counter()
+            n0, s0, t0 = cell.n_steps, cell.step_seconds, time.perf_counter()
             try:
                 settle, still = schedule.settle_phases()
                 obs = observe(cell, rng, still=still, settle=settle)
@@ -102,6 +107,7 @@ def main() -> None:
                 break
             finally:
                 seconds[name] += time.perf_counter() - t0
+                step_seconds[name] += cell.step_seconds - s0
             steps[name].append(cell.n_steps - n0)
         if len(outcomes) < 2:
             continue
@@ -112,11 +118,12 @@ def main() -> None:
     lo_ci, hi_ci = wilson(agree, n)
     print(f"second run: {a.against} schedule {other}, grasp point moved {1000 * a.jitter:g} mm, "
           + (f"at {1000 * a.timestep:g} ms a step" if a.timestep else "at the scene's timestep")
-          + (", refsafe off" if a.no_refsafe else ""))
+          + (", refsafe off" if a.no_refsafe else "") + (", sleeping on" if a.sleep else ""))
     print(f"{n} grasps (seed {a.seed}), both schedules run")
     for name in ("long", "second"):
         print(f"  {name:6s}: {np.mean(steps[name]):.0f} physics steps per episode (scene and grasp), "
-              f"{1000 * seconds[name] / max(1, len(steps[name])):.1f} ms per episode")
+              f"{1000 * seconds[name] / max(1, len(steps[name])):.1f} ms per episode, "
+              f"{1000 * step_seconds[name] / max(1, len(steps[name])):.1f} ms of it in mj_step")
     print(f"  labels agree on {agree} of {n}: {agree / n:.2%} [{lo_ci:.2%}, {hi_ci:.2%}]")
     succ = {k: sum(v for (x, y), v in pairs.items() if (x if k == 'long' else y) == 'held') / n for k in ('long', 'second')}
     print(f"  success rate: long {succ['long']:.1%}, second {succ['second']:.1%}")

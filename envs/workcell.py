@@ -167,11 +167,17 @@ class Workcell:
     Args:
         obj: the object on the table (None for an empty table).
         image_size: side of the square overhead frame, px.
+        sleep: MuJoCo's sleeping on: the object, once at rest on the table, is not simulated
+            (its contacts with the table neither found nor solved) until something awake
+            touches it. The arm never sleeps (MuJoCo keeps actuated trees awake).
     """
 
-    def __init__(self, obj: ObjectEntry | None, image_size: int = IMAGE_SIZE):
+    def __init__(self, obj: ObjectEntry | None, image_size: int = IMAGE_SIZE, sleep: bool = False):
         self.obj = obj
+        self.sleep = sleep
         self.model = build_model(obj)
+        if sleep:  # before any MjData: one made earlier would keep the static bodies' frames unset
+            self.model.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
         self.data = mujoco.MjData(self.model)
         self._ik = mujoco.MjData(self.model)
         m = self.model
@@ -263,14 +269,17 @@ class Workcell:
 
     def identity(self) -> dict:
         """What identifies the scene, for a shard's ``inputs``: the hash of the robot's and the
-        scene's MJCF files, the timestep, and the overhead camera."""
+        scene's MJCF files, the timestep, the overhead camera, and sleeping when it is on."""
         h = hashlib.sha256()
         for name in sorted(p.name for p in ASSETS.glob("*.xml")):
             h.update(name.encode() + b"\0" + (ASSETS / name).read_bytes())
-        return {"scene_hash": h.hexdigest()[:24], "timestep": float(self.model.opt.timestep),
-                "camera": {"name": "overhead", "position": [round(float(v), 6) for v in self.camera.t],
-                           "fovy_deg": float(self.model.cam_fovy[self.model.camera("overhead").id]),
-                           "image_size": self.image_size}}
+        out = {"scene_hash": h.hexdigest()[:24], "timestep": float(self.model.opt.timestep),
+               "camera": {"name": "overhead", "position": [round(float(v), 6) for v in self.camera.t],
+                          "fovy_deg": float(self.model.cam_fovy[self.model.camera("overhead").id]),
+                          "image_size": self.image_size}}
+        if self.sleep:  # only then, so that every earlier shard's identity reads as it did
+            out["sleep_tolerance"] = float(self.model.opt.sleep_tolerance)
+        return out
 
     def table_half_size(self) -> np.ndarray:
         """(2,) m, half the table top's sides, from the table geom."""
@@ -548,17 +557,18 @@ class WorkcellCache:
     """The workcells of the objects met last, at most ``size``: ``cache.get(obj)`` builds one on a
     miss and closes the least recently used beyond the bound. A rebuilt workcell behaves as the
     one it replaces (``reset`` sets its whole state), so the bound changes no result. ``built``
-    counts the workcells it has built."""
+    counts the workcells it has built; ``sleep`` is each workcell's (``Workcell``)."""
 
-    def __init__(self, size: int | None = None):
+    def __init__(self, size: int | None = None, sleep: bool = False):
         import collections
 
         self.size, self.cells, self.built = size or CACHED_WORKCELLS, collections.OrderedDict(), 0
+        self.sleep = sleep
 
     def get(self, obj: ObjectEntry) -> Workcell:
         cell = self.cells.pop(obj.object_id, None)
         if cell is None:
-            cell = Workcell(obj)
+            cell = Workcell(obj, sleep=self.sleep)
             self.built += 1
         self.cells[obj.object_id] = cell
         while len(self.cells) > self.size:

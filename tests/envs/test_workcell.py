@@ -297,3 +297,23 @@ def test_the_default_workcell_bound_covers_the_set_within_a_quarter_of_the_memor
 
     monkeypatch.setattr(os, "sysconf", missing)
     assert W.workcell_bound(400, 2) == W.CACHED_WORKCELLS
+
+
+def test_sleeping_object_rests_until_the_fingers_wake_it(box):
+    cell = Workcell(box, sleep=True)
+    awake = Workcell(box)
+    tree = cell.model.body_treeid[cell.object_body]
+    asleep = []
+    for c in (cell, awake):
+        c.reset(np.random.default_rng(0), pose=(0.05, 0.05, 0.0))
+    for _ in range(20):  # 0.4 s on the table, the arm holding still
+        cell.run(0.02)
+        asleep.append(cell.data.tree_asleep[tree] >= 0)
+    assert asleep[-1], "the box at rest never fell asleep"
+    assert cell.data.tree_asleep[cell.model.body_treeid[cell.model.body("hand").id]] < 0  # the arm never sleeps
+    awake.run(0.4)
+    out = grasp(cell, 0.05, 0.05, 0.0)  # the IK works with sleeping on, and the pads wake the box
+    assert out.success and out.reason == "held", out
+    assert cell.data.tree_asleep[tree] < 0
+    assert out.opening == pytest.approx(grasp(awake, 0.05, 0.05, 0.0).opening, abs=1e-4)
+    assert "sleep_tolerance" in cell.identity() and "sleep_tolerance" not in awake.identity()
