@@ -6,6 +6,9 @@
 # without dependencies, into a folder of its own first), into a fresh output folder under $TMPDIR.
 # COLLECT_ARGS go to every collect (e.g. --objects SET --seed 7; a relative SET is resolved here).
 # Prints episodes/s, worker time over mj_step time and mj_step ms per written episode.
+# NEW_ARGS="--sleep" adds arguments to the second tree's collect only, so one tree given twice
+# times an option against its absence; KEEP=DIR keeps the last round's two folders as DIR/old
+# and DIR/new (for benchmarks/label_agreement.py).
 set -euo pipefail
 old=$(realpath "$1"); new=$(realpath "$2"); task=$3; n=$4; shift 4
 extra=()
@@ -17,7 +20,7 @@ out=$(mktemp -d)
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 site=$(mktemp -d)
 for tree in "$old" "$new"; do  # how each tree's collect is started
-  if [ -f "$tree/pushgrasp/__init__.py" ]; then
+  if [ -f "$tree/pushgrasp/__init__.py" ] && [ ! -d "$site/$(basename "$tree")" ]; then
     "$py" -m pip install -q --no-deps --no-build-isolation --target "$site/$(basename "$tree")" "$tree"
   fi
 done
@@ -30,14 +33,17 @@ run_collect() {
   fi
 }
 cd "$out"  # not a checkout's root, where `python -m` would import that checkout's package first
+read -r -a new_args <<< "${NEW_ARGS:-}"
 for rep in 1 2; do
-  for tree in "$old" "$new"; do
-    rm -rf "$out/data"
-    run_collect "$tree" --task "$task" --n "$n" --out "$out/data" --workers 2 "${extra[@]}" > /dev/null 2>&1
-    "$py" -c "import json, sys; d = json.load(open(sys.argv[1])); print(sys.argv[2], sys.argv[3], \
+  for side in old new; do
+    if [ $side = old ]; then tree=$old; args=(); else tree=$new; args=("${new_args[@]}"); fi
+    rm -rf "$out/$side"
+    run_collect "$tree" --task "$task" --n "$n" --out "$out/$side" --workers 2 "${extra[@]}" "${args[@]}" > /dev/null 2>&1
+    "$py" -c "import json, sys; d = json.load(open(sys.argv[1])); print(sys.argv[2], sys.argv[3], sys.argv[4], \
 f\"{d['episodes_per_second']:.1f} episodes/s\", f\"{d['worker_time_over_physics']:.2f}x\", \
 f\"{d['physics_seconds'] / d['written'] * 1000:.2f} ms physics/episode\")" \
-      "$out/data/summary-$task-train.json" "$tree" "$(git -C "$tree" rev-parse --short HEAD)"
+      "$out/$side/summary-$task-train.json" "$tree" "$(git -C "$tree" rev-parse --short HEAD)" "${args[*]:-}"
   done
 done
+if [ -n "${KEEP:-}" ]; then mkdir -p "$KEEP" && rm -rf "$KEEP/old" "$KEEP/new" && mv "$out/old" "$out/new" "$KEEP/"; fi
 rm -rf "$out" "$site"

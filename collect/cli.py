@@ -84,6 +84,11 @@ class CollectConfig:
     """Grasp only: how long each phase of a grasp runs: long (every grasp the whole lift and
     hold, as every dataset so far) or short (fewer physics steps; see docs/benchmarks.md for
     how often its labels differ from long's)."""
+    sleep: bool = False
+    """MuJoCo's sleeping: the object, once at rest on the table, is not simulated (no contacts
+    found or solved) until the arm touches it. The same steps, each cheaper while the object
+    sleeps; it changes the physics a little, so it is recorded with the data (how much it moves
+    the labels: docs/benchmarks.md, "Sleeping objects"). Off by default, as for every dataset so far."""
     policy: str = "random"
     """Grasp only: the registered grasp policy that draws each grasp (pushgrasp.episodes.policies):
     random (a point of the object and one of 18 angles, every dataset so far), near-heuristic (the
@@ -152,6 +157,8 @@ class CollectConfig:
                                  "object's, which its worlds share")
             if self.render not in RENDERERS:
                 raise ValueError(f"--render must be one of {', '.join(RENDERERS)}, got {self.render!r}")
+            if self.sleep:
+                raise ValueError("--sleep is C MuJoCo's; --backend warp steps every world whole")
             if self.render == "warp" and self.appearance != "fixed":
                 raise ValueError("--render warp draws the scene's fixed look; --appearance random needs --render cpu")
             return
@@ -177,7 +184,7 @@ class CollectConfig:
 
         d["format_version"] = FORMAT_VERSION  # shards of another version are never resumed into
         for key, first in (("schedule", "long"), ("modality", "rgb"), ("appearance", "fixed"),
-                           ("render", "cpu"), ("policy", "random")):  # recorded only when not what every
+                           ("render", "cpu"), ("policy", "random"), ("sleep", False)):  # recorded only when not what every
             if d[key] == first:  # earlier dataset was made with, so that their folders still resume
                 d.pop(key)
         if self.model is not None:  # the weights decide the data, wherever the file lies
@@ -191,9 +198,9 @@ _WORKER: dict = {}
 
 def _init_worker(objects_root: str | None, split: str, task: str, model: str | None = None,
                  schedule: str = "long", modality: str = "rgb", keep_workcells: int | None = None,
-                 processes: int | None = None, policy: str = "random") -> None:
+                 processes: int | None = None, policy: str = "random", sleep: bool = False) -> None:
     """A worker's set-up. ``processes``: how many workers share this machine (None: one per core,
-    as a Ray node runs them), for the default bound on workcells."""
+    as a Ray node runs them), for the default bound on workcells; ``sleep``: its workcells'."""
     from pushgrasp.assets.index import load_objects
     from pushgrasp.envs.workcell import Workcell, WorkcellCache, workcell_bound
 
@@ -201,8 +208,9 @@ def _init_worker(objects_root: str | None, split: str, task: str, model: str | N
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORKER["objects"] = load_objects(objects_root).split(split)
     _WORKER["cells"] = WorkcellCache(keep_workcells or workcell_bound(len(_WORKER["objects"]),
-                                                                      processes or os.cpu_count() or 1))
-    _WORKER["identity"] = Workcell(None).identity()  # the scene without an object: the same for every shard
+                                                                      processes or os.cpu_count() or 1),
+                                    sleep=sleep)
+    _WORKER["identity"] = Workcell(None, sleep=sleep).identity()  # the scene without an object: the same for every shard
     _WORKER["policy"] = _policy(task, policy, model)
     from pushgrasp.envs.primitives import SCHEDULES
 
@@ -533,7 +541,8 @@ def _collect(cfg: CollectConfig, out: Path, fields: dict) -> dict:
         shards = run_jobs(_run_shard, [(cfg, i, str(out), fields) for i in todo], workers, cfg.backend, cfg.address,
                           init=_init_worker,
                           initargs=(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality,
-                                    cfg.keep_workcells, workers if cfg.backend == "local" else None, cfg.policy))
+                                    cfg.keep_workcells, workers if cfg.backend == "local" else None, cfg.policy,
+                                    cfg.sleep))
     for r in shards:
         record(r)
     bar.close()

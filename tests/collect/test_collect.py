@@ -336,6 +336,20 @@ def test_the_short_grasp_schedule_takes_fewer_steps_and_is_recorded(tmp_path):
         CollectConfig(task="push", n=2, schedule="short")
 
 
+@pytest.mark.parametrize("task", ["grasp", "push"])
+def test_sleeping_is_recorded_and_keeps_the_episodes(tmp_path, task):
+    awake = _collect(tmp_path / "awake", task)
+    asleep = _collect(tmp_path / "asleep", task, sleep=True)
+    assert "sleep" not in awake["config"] and asleep["config"]["sleep"] is True
+    assert asleep["physics_steps_per_episode"] == pytest.approx(awake["physics_steps_per_episode"], rel=0.2)
+    a, b = (load_task([tmp_path / name], task, "train") for name in ("awake", "asleep"))
+    assert list(b[S.EPISODE_INDEX]) == list(a[S.EPISODE_INDEX]) and list(b[S.OBJECT_ID]) == list(a[S.OBJECT_ID])
+    with h5py.File(next((tmp_path / "asleep").glob(f"{task}-train-*.h5")), "r") as f:
+        assert "sleep_tolerance" in json.loads(f.attrs[S.ATTR_INPUTS])
+    with pytest.raises(ValueError, match="another config"):  # the same folder, sleeping on
+        _collect(tmp_path / "awake", task, sleep=True)
+
+
 def test_near_heuristic_grasps_meet_the_random_scenes_and_are_recorded(tmp_path):
     """--policy draws only the grasp: the same scenes as random grasps, other grasps, recorded in
     the config, so a folder of one is never resumed into with the other."""
