@@ -33,6 +33,12 @@ from pushgrasp.dataset.writer import run_record_name, shard_glob, shard_name, su
 log = logging.getLogger(__name__)
 
 
+# Fields a dataset's config records only when they differ from these (what every dataset
+# before them was made with), so that the folders of earlier versions still resume.
+UNRECORDED = {"schedule": "long", "modality": "rgb", "appearance": "fixed", "render": "cpu", "policy": "random",
+              "sleep": False}
+
+
 @dataclasses.dataclass(frozen=True)
 class CollectConfig:
     task: str
@@ -183,9 +189,8 @@ class CollectConfig:
         from pushgrasp.dataset.schema import FORMAT_VERSION
 
         d["format_version"] = FORMAT_VERSION  # shards of another version are never resumed into
-        for key, first in (("schedule", "long"), ("modality", "rgb"), ("appearance", "fixed"),
-                           ("render", "cpu"), ("policy", "random"), ("sleep", False)):  # recorded only when not what every
-            if d[key] == first:  # earlier dataset was made with, so that their folders still resume
+        for key, first in UNRECORDED.items():  # recorded only when not what every earlier dataset
+            if d[key] == first:  # was made with, so that their folders still resume
                 d.pop(key)
         if self.model is not None:  # the weights decide the data, wherever the file lies
             d["model"] = model_hash
@@ -397,7 +402,11 @@ def _lock(out: Path):
 
 
 def _refuse(cfg: CollectConfig, out: Path, where: str, old: dict, fields: dict) -> None:
-    diff = {k: (old.get(k), v) for k, v in fields.items() if old.get(k) != v}
+    def value(config: dict, key: str):
+        return config.get(key, UNRECORDED.get(key))
+
+    keys = list(fields) + [k for k in old if k not in fields]  # a field either side leaves out, too
+    diff = {k: (value(old, k), value(fields, k)) for k in keys if value(old, k) != value(fields, k)}
     raise ValueError(f"{where} holds {cfg.task}/{cfg.split} data made with another config (old, new: {diff}); "
                      f"use another --out, the same settings, or --overwrite")
 

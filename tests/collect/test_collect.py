@@ -346,8 +346,10 @@ def test_sleeping_is_recorded_and_keeps_the_episodes(tmp_path, task):
     assert list(b[S.EPISODE_INDEX]) == list(a[S.EPISODE_INDEX]) and list(b[S.OBJECT_ID]) == list(a[S.OBJECT_ID])
     with h5py.File(next((tmp_path / "asleep").glob(f"{task}-train-*.h5")), "r") as f:
         assert "sleep_tolerance" in json.loads(f.attrs[S.ATTR_INPUTS])
-    with pytest.raises(ValueError, match="another config"):  # the same folder, sleeping on
+    with pytest.raises(ValueError, match=r"'sleep': \(False, True\)"):  # the same folder, sleeping on
         _collect(tmp_path / "awake", task, sleep=True)
+    with pytest.raises(ValueError, match=r"'sleep': \(True, False\)"):  # and off, a field the new config leaves out
+        _collect(tmp_path / "asleep", task)
 
 
 def test_near_heuristic_grasps_meet_the_random_scenes_and_are_recorded(tmp_path):
