@@ -6,9 +6,10 @@ episode and label agreement.
     $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 1000 --seed 300 --against long --jitter 0.0005
     $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 150 --seed 100 --against long --timestep 0.004
     $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 1000 --seed 200 --against long --sleep
+    $ .venv/bin/python benchmarks/grasp_schedule.py --episodes 1000 --seed 200 --against long --sleep --objects out_of_family --split all
 
 Each episode is drawn as `collect --task grasp` draws it (object, pose and the random grasp
-from episode_seed(seed, "grasp", i), training objects) and run with the long schedule; then
+from episode_seed(seed, "grasp", i), training objects unless ``--objects SET --split S``) and run with the long schedule; then
 the same scene is set up again from the same seed with the short schedule's settle, and
 the same grasp (table point and angle) is run with the short schedule. A label agrees when
 both say success or both say failure. ``--set KEY=VALUE`` changes a field of the short
@@ -61,6 +62,8 @@ def main() -> None:
     p.add_argument("--no-refsafe", action="store_true",
                    help="the second run keeps contacts' timeconst below twice the step (MuJoCo's refsafe off)")
     p.add_argument("--sleep", action="store_true", help="the second run with MuJoCo's sleeping on")
+    p.add_argument("--objects", default=None, help="object set folder (default: the shipped set)")
+    p.add_argument("--split", default="train", choices=("train", "test", "all"), help="which of its objects")
     a = p.parse_args()
     if a.timestep is not None and a.timestep <= 0:
         p.error(f"--timestep must be > 0, got {a.timestep}")
@@ -76,7 +79,9 @@ def main() -> None:
         else:
             parsed = float(value) if kind is type(None) else kind(value)
         other = dataclasses.replace(other, **{key: parsed})
-    objects = load_objects(None).split("train")
+    objects = load_objects(a.objects).split(a.split)
+    if not objects:
+        p.error(f"the object set has no {a.split!r} objects")
     cells = {"long": WorkcellCache(), "second": WorkcellCache(sleep=a.sleep)}
     policy = make("grasp", "random")
     steps = {"long": [], "second": []}
@@ -119,7 +124,7 @@ def main() -> None:
     print(f"second run: {a.against} schedule {other}, grasp point moved {1000 * a.jitter:g} mm, "
           + (f"at {1000 * a.timestep:g} ms a step" if a.timestep else "at the scene's timestep")
           + (", refsafe off" if a.no_refsafe else "") + (", sleeping on" if a.sleep else ""))
-    print(f"{n} grasps (seed {a.seed}), both schedules run")
+    print(f"{n} grasps (seed {a.seed}) on {a.split!r} objects of {a.objects or 'the shipped set'}, both schedules run")
     for name in ("long", "second"):
         print(f"  {name:6s}: {np.mean(steps[name]):.0f} physics steps per episode (scene and grasp), "
               f"{1000 * seconds[name] / max(1, len(steps[name])):.1f} ms per episode, "
