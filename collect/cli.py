@@ -164,7 +164,7 @@ class CollectConfig:
             if self.render not in RENDERERS:
                 raise ValueError(f"--render must be one of {', '.join(RENDERERS)}, got {self.render!r}")
             if self.sleep:
-                raise ValueError("--sleep is C MuJoCo's; --backend warp steps every world whole")
+                raise ValueError("--sleep is for C MuJoCo; --backend warp does not put its worlds to sleep")
             if self.render == "warp" and self.appearance != "fixed":
                 raise ValueError("--render warp draws the scene's fixed look; --appearance random needs --render cpu")
             return

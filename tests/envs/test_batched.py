@@ -165,7 +165,7 @@ def test_collect_with_the_warp_backend_writes_the_same_shards_and_resumes(tmp_pa
     with pytest.raises(ValueError, match="another config"):  # C MuJoCo's shards are not extended with float32 ones
         run(CollectConfig(out=str(tmp_path / "local"), backend="warp", worlds=2, device="cpu", **common))
     for bad, message in (({"worlds": 0}, "--worlds must be at least 1"), ({"workers": 2}, "--workers sets processes"),
-                         ({"sleep": True}, "--sleep is C MuJoCo's")):
+                         ({"sleep": True}, "--sleep is for C MuJoCo")):
         with pytest.raises(ValueError, match=message):
             CollectConfig(task="grasp", n=1, backend="warp", **bad)
 
