@@ -341,9 +341,11 @@ def test_sleeping_is_recorded_and_keeps_the_episodes(tmp_path, task):
     awake = _collect(tmp_path / "awake", task)
     asleep = _collect(tmp_path / "asleep", task, sleep=True)
     assert "sleep" not in awake["config"] and asleep["config"]["sleep"] is True
-    steps = asleep["physics_steps_per_episode"], awake["physics_steps_per_episode"]  # cheaper steps, not fewer:
-    assert steps[0] == steps[1] if task == "grasp" else steps[0] == pytest.approx(steps[1], rel=0.05)  # a push's
-    # steps follow its plan, made from the frame, which a sleeping object may leave a hair apart
+    steps = asleep["physics_steps_per_episode"], awake["physics_steps_per_episode"]  # cheaper steps, not fewer
+    if task == "grasp":  # the long schedule's phases are fixed
+        assert steps[0] == steps[1]
+    else:  # a push's plan comes from the frame, which a sleeping object may leave a hair apart
+        assert steps[0] == pytest.approx(steps[1], rel=0.05)
     a, b = (load_task([tmp_path / name], task, "train") for name in ("awake", "asleep"))
     assert list(b[S.EPISODE_INDEX]) == list(a[S.EPISODE_INDEX]) and list(b[S.OBJECT_ID]) == list(a[S.OBJECT_ID])
     with h5py.File(next((tmp_path / "asleep").glob(f"{task}-train-*.h5")), "r") as f:
