@@ -72,6 +72,11 @@ class EvalConfig:
     near_axis: int | None = None
     """Let the model choose only among the angles within this many steps (10 degrees each) of
     the heuristic's, across the silhouette's short axis; its points as without it. Grasp episodes only."""
+    still: float = 0.0
+    """Grasp episodes only: after the drop's 0.2 s settle, wait up to this many s more until the
+    object is at rest before the frame that chooses the grasp is drawn (0: drawn at 0.2 s, as in
+    every evaluation of record; some registry meshes are still moving then, docs/results.md,
+    "Out-of-family objects")."""
     workers: int = 1
     """Processes the episodes are spread over (one torch thread each when more than 1); with
     --backend ray and no --address, the CPUs of the local Ray instance. Does not change the results."""
@@ -99,6 +104,8 @@ class EvalConfig:
         if self.near_axis is not None and not 0 <= self.near_axis < half:
             raise ValueError(f"--near-axis is a number of angle steps ({S.ANGLE_STEP_DEG:g} degrees each) in "
                              f"[0, {half}) ({half} or more is every angle: leave it out), got {self.near_axis}")
+        if self.still < 0:
+            raise ValueError(f"--still is a time in s, at least 0, got {self.still}")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
         from pushgrasp.backends import check
@@ -152,7 +159,8 @@ def _prepare(cfg: EvalConfig, task: str) -> None:
 
         torch.set_num_threads(cfg.threads or 1)
     net, norm = checkpoint.load(cfg.checkpoint)
-    eps = rollouts.EvalEpisodes(load_objects(cfg.objects).split(cfg.split), cfg.seed, task)
+    eps = rollouts.EvalEpisodes(load_objects(cfg.objects).split(cfg.split), cfg.seed, task,
+                                still=cfg.still if task == "grasp" else 0.0)
     if task == "poke":
         _WORKER["episode"] = lambda i, draw: (rollouts.poke_episode_rows(eps, i, net, norm, "cpu"), [])
     else:
@@ -194,7 +202,7 @@ def _evaluate(cfg: EvalConfig, task: str, norm: dict, out: Path, bar) -> tuple[d
     return result, rows
 
 
-_LATER = {"ensemble": (), "veto": 0.0, "near_axis": None}  # options added later, and their "off"
+_LATER = {"ensemble": (), "veto": 0.0, "near_axis": None, "still": 0.0}  # options added later, and their "off"
 
 
 def _key(cfg: EvalConfig) -> str:
@@ -282,9 +290,9 @@ def run(cfg: EvalConfig) -> dict:
         if "grasp" not in tasks:
             raise ValueError("--ensemble scores grasps: it needs --task grasp or all, with a grasp head")
         _ensemble(cfg)  # each one there and with a grasp head, before any episode
-    for name, on in (("--veto", bool(cfg.veto)), ("--near-axis", cfg.near_axis is not None)):
+    for name, on in (("--veto", bool(cfg.veto)), ("--near-axis", cfg.near_axis is not None), ("--still", bool(cfg.still))):
         if on and "grasp" not in tasks:
-            raise ValueError(f"{name} chooses grasps: it needs --task grasp or all, with a grasp head")
+            raise ValueError(f"{name} is for grasp episodes: it needs --task grasp or all, with a grasp head")
     out = Path(cfg.out) if cfg.out else (Path(cfg.checkpoint) if Path(cfg.checkpoint).is_dir()
                                          else Path(cfg.checkpoint).parent) / "eval"
     out.mkdir(parents=True, exist_ok=True)

@@ -76,14 +76,16 @@ class Progress:
 
 
 class EvalEpisodes:
-    """Seeded episodes on a list of objects: episode i -> (workcell, scene generator)."""
+    """Seeded episodes on a list of objects: episode i -> (workcell, scene generator).
+    ``still``: a grasp episode's frame waits up to this many s more after the drop's 0.2 s
+    settle, until the object is at rest (0: drawn at 0.2 s, as in every evaluation of record)."""
 
-    def __init__(self, objects: list, seed: int, task: str):
+    def __init__(self, objects: list, seed: int, task: str, still: float = 0.0):
         if not objects:
             raise ValueError("no objects to evaluate on")
         from pushgrasp.envs.workcell import WorkcellCache
 
-        self.objects, self.seed, self.task_id = objects, seed, S.TASK_IDS[task]
+        self.objects, self.seed, self.task_id, self.still = objects, seed, S.TASK_IDS[task], still
         self.cells = WorkcellCache()
 
     def seed_of(self, i: int) -> int:
@@ -117,7 +119,7 @@ def grasp_episode(eps: EvalEpisodes, i: int, policies: dict, draw: bool) -> tupl
     for name, policy in policies.items():
         cell, rng = eps.get(i)
         try:
-            obs = observe(cell, rng)
+            obs = observe(cell, rng, still=eps.still)
         except Discard as err:
             log.info("grasp episode %d discarded for every policy: %s", i, err)
             return [], []

@@ -140,6 +140,40 @@ def test_a_near_axis_evaluation_grasps_at_the_heuristics_angle(run_dir, tmp_path
     assert "--near-axis" in capsys.readouterr().err and not (tmp_path / "bad").exists()
 
 
+def test_a_frame_drawn_at_rest_waits_only_for_a_moving_object(run_dir, tmp_path, capsys):
+    """--still waits after the 0.2 s settle only while the object moves: on objects already at
+    rest by then the episodes come out as without it, and the two are never resumed as one."""
+    from pushgrasp.evaluate.cli import _key
+
+    cfg = dict(checkpoint=str(run_dir), task="grasp", episodes=4, baselines=("heuristic",), rollout_images=0)
+    rows = {}
+    for name, still in (("now", 0.0), ("rest", 0.5)):
+        evaluate_run(EvalConfig(**cfg, still=still, out=str(tmp_path / name)))
+        with open(tmp_path / name / "episodes.csv", newline="") as f:
+            rows[name] = list(csv.DictReader(f))
+    from pushgrasp.assets.index import load_objects
+    from pushgrasp.episodes.scene import observe
+    from pushgrasp.evaluate.rollouts import EvalEpisodes
+
+    eps, at_rest = EvalEpisodes(load_objects(None).split("test"), 0, "grasp"), {}
+    for i in range(4):  # the settle's own test of rest, read at 0.2 s
+        cell, rng = eps.get(i)
+        observe(cell, rng)
+        v = cell.data.qvel[cell.model.jnt_dofadr[cell.model.joint("object").id]:][:6]
+        at_rest[str(i)] = bool(np.linalg.norm(v[:3]) < 0.005 and np.linalg.norm(v[3:]) < 0.05)
+    assert len(rows["now"]) == 8 and 0 < sum(at_rest.values()) < 4  # these seeds have both kinds
+    for now, rest in zip(rows["now"], rows["rest"]):
+        if at_rest[now["episode"]]:
+            assert rest == now
+        else:  # the frame drawn later sees the object where it came to rest
+            assert (rest["x"], rest["y"]) != (now["x"], now["y"])
+    assert _key(EvalConfig(**cfg)) != _key(EvalConfig(**cfg, still=0.5))
+    assert _key(EvalConfig(**cfg)) == _key(EvalConfig(**cfg, still=0.0))  # evaluations of record resume
+    assert evaluate(["--checkpoint", str(run_dir), "--task", "grasp", "--episodes", "1", "--still", "-1",
+                     "--out", str(tmp_path / "bad")]) == 2
+    assert "--still" in capsys.readouterr().err and not (tmp_path / "bad").exists()
+
+
 def test_held_out_grasps_scores_the_rows_of_the_held_out_objects(data, run_dir):
     """benchmarks/held_out_grasps.py: as many rows as --val-share holds out of the folder, the
     share of them that held, and train-mtl's own figures on exactly those rows."""
