@@ -162,7 +162,7 @@ def test_a_frame_drawn_at_rest_waits_only_for_a_moving_object(run_dir, tmp_path,
         v = cell.data.qvel[cell.model.jnt_dofadr[cell.model.joint("object").id]:][:6]
         at_rest[str(i)] = bool(np.linalg.norm(v[:3]) < 0.005 and np.linalg.norm(v[3:]) < 0.05)
     assert len(rows["now"]) == 8 and 0 < sum(at_rest.values()) < 4  # these seeds have both kinds
-    for now, rest in zip(rows["now"], rows["rest"]):
+    for now, rest in zip(rows["now"], rows["rest"], strict=True):
         if at_rest[now["episode"]]:
             assert rest == now
         else:  # the frame drawn later sees the object where it came to rest
