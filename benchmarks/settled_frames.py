@@ -7,7 +7,7 @@ Every object of the split is dropped ``--drops`` times (seeds 0, 1, ...) as `col
 grasp` and `evaluate-in-sim` drop it, and left the long schedule's 0.2 s settle, the moment
 the overhead frame that chooses the grasp is drawn; then the arm stays still for 0.4 s more
 (about when the fingers of a grasp reach the object). Prints how many drops leave the object
-moving faster than 5 mm/s at the frame (the speed `Workcell.settle` calls at rest), how many
+moving faster than 5 mm/s at the frame (`REST_SPEED`, the speed below which `Workcell.settle` calls it at rest), how many
 see it move more than 2 mm (about a patch pixel) in the 0.4 s after, and the objects that
 did. Counts, not timings.
 """
@@ -18,7 +18,6 @@ import argparse
 
 import numpy as np
 
-AT_REST = 0.005  # m/s, Workcell.settle's speed
 PIXEL = 0.002  # m, about a 64-pixel patch's pixel (2.1 mm)
 
 
@@ -27,7 +26,7 @@ def main(argv: list[str] | None = None) -> None:
 
     headless()
     from pushgrasp.assets.index import load_objects
-    from pushgrasp.envs.workcell import Workcell
+    from pushgrasp.envs.workcell import REST_SPEED, Workcell
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--objects", default=None, help="object set folder (default: the shipped set)")
@@ -40,21 +39,20 @@ def main(argv: list[str] | None = None) -> None:
     moving, moved, who = 0, 0, {}
     for obj in objects:
         cell = Workcell(obj)
-        dof = cell.model.jnt_dofadr[cell.model.joint("object").id]
         for k in range(a.drops):
             cell.reset(np.random.default_rng(k), settle=0.2)
-            speed = float(np.linalg.norm(cell.data.qvel[dof:dof + 3]))
+            speed = float(np.linalg.norm(cell.object_velocity()[:3]))
             start = cell.object_pose()[:2]
             cell.run(0.4)
             shift = float(np.linalg.norm(cell.object_pose()[:2] - start))
-            moving += speed > AT_REST
+            moving += speed > REST_SPEED
             if shift > PIXEL:
                 moved += 1
                 who[obj.object_id] = who.get(obj.object_id, 0) + 1
         cell.close()
     n = len(objects) * a.drops
     print(f"{len(objects)} objects ({a.split!r} of {a.objects or 'the shipped set'}), {a.drops} drops each, {n} in all:")
-    print(f"  moving faster than {1000 * AT_REST:g} mm/s when the frame is drawn: {moving} ({moving / n:.1%})")
+    print(f"  moving faster than {1000 * REST_SPEED:g} mm/s when the frame is drawn: {moving} ({moving / n:.1%})")
     print(f"  moved more than {1000 * PIXEL:g} mm in the 0.4 s after: {moved} ({moved / n:.1%}), on {len(who)} objects"
           + (": " + ", ".join(f"{k} ({v})" for k, v in sorted(who.items())) if who else ""))
 

@@ -43,6 +43,7 @@ TCP_TO_TIP = 0.018  # m, from the tcp site down to the lowest point of the finge
 # A posture with the hand above the table centre pointing down; IK starts here and its
 # null space is pulled towards it, so solutions stay on one elbow-up branch.
 NOMINAL_Q = np.array([0.397, -1.117, -0.538, 1.805, 0.278, 0.958, 1.313])
+REST_SPEED, REST_SPIN = 0.005, 0.05  # m/s and rad/s below which the object counts as at rest (Workcell.settle)
 _DAMPING = 1e-4 * np.eye(6)  # IK's damped least squares
 _EYE7 = np.eye(7)
 # The arm folded back over its pedestal, outside the camera's view of the table.
@@ -230,17 +231,24 @@ class Workcell:
         self.run(settle)
         return pose
 
-    def settle(self, limit: float, speed: float = 0.005, spin: float = 0.05, chunk: float = 0.02) -> float:
+    def object_velocity(self) -> np.ndarray:
+        """(6,) the object's linear (m/s) and angular (rad/s) velocity, from its free joint."""
+        dof = self.model.jnt_dofadr[self.model.joint("object").id]
+        return self.data.qvel[dof:dof + 6].copy()
+
+    def at_rest(self, speed: float = REST_SPEED, spin: float = REST_SPIN) -> bool:
+        """Whether the object moves slower than ``speed`` m/s and turns slower than ``spin`` rad/s."""
+        v = self.object_velocity()
+        return bool(np.linalg.norm(v[:3]) < speed and np.linalg.norm(v[3:]) < spin)
+
+    def settle(self, limit: float, speed: float = REST_SPEED, spin: float = REST_SPIN, chunk: float = 0.02) -> float:
         """Let the object come to rest: run ``chunk`` s at a time, at most ``limit`` s, until
-        it moves slower than ``speed`` m/s and turns slower than ``spin`` rad/s. Returns the
-        time run, s."""
+        it is ``at_rest(speed, spin)``. Returns the time run, s."""
         if self.obj is None:
             return 0.0
-        dof = self.model.jnt_dofadr[self.model.joint("object").id]
         waited = 0.0
         while waited < limit - 1e-9:
-            v = self.data.qvel[dof:dof + 6]
-            if np.linalg.norm(v[:3]) < speed and np.linalg.norm(v[3:]) < spin:
+            if self.at_rest(speed, spin):
                 break
             self.run(chunk)
             waited += chunk

@@ -159,8 +159,7 @@ def test_a_frame_drawn_at_rest_waits_only_for_a_moving_object(run_dir, tmp_path,
     for i in range(4):  # the settle's own test of rest, read at 0.2 s
         cell, rng = eps.get(i)
         observe(cell, rng)
-        v = cell.data.qvel[cell.model.jnt_dofadr[cell.model.joint("object").id]:][:6]
-        at_rest[str(i)] = bool(np.linalg.norm(v[:3]) < 0.005 and np.linalg.norm(v[3:]) < 0.05)
+        at_rest[str(i)] = cell.at_rest()
     assert len(rows["now"]) == 8 and 0 < sum(at_rest.values()) < 4  # these seeds have both kinds
     for now, rest in zip(rows["now"], rows["rest"], strict=True):
         if at_rest[now["episode"]]:
