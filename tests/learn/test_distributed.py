@@ -92,12 +92,17 @@ def data(tmp_path_factory):
 def test_torchrun_trains_and_rank_0_writes_a_checkpoint_one_process_loads(data, tmp_path):
     from pushgrasp.learn import checkpoint
 
-    out = tmp_path / "run"
+    out, logs = tmp_path / "run", tmp_path / "logs"
+    # Each rank's output is also kept in its own file, with Python's stack dumped on a fatal
+    # signal, so that a rank that dies says where, not only torchrun's report of it.
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
+           "--log-dir", str(logs), "--tee", "3",
            "-m", "pushgrasp.learn.train", "--data", str(data), "--n-grasp", "8", "--iters", "4", "--batch", "8",
            "--eval-every", "2", "--threads", "1", "--out", str(out)]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr[-2000:]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300,
+                          env=os.environ | {"PYTHONFAULTHANDLER": "1"})
+    ranks = "\n".join(f"--- {f.relative_to(logs)}\n{f.read_text()[-3000:]}" for f in sorted(logs.rglob("stderr.log")))
+    assert done.returncode == 0, f"{done.stderr[-2000:]}\n{ranks}"
     assert done.stdout.count("train-mtl: 4 iterations") == 1  # rank 0 reports, once
     net, _ = checkpoint.load(out)
     assert net.tasks == ("grasp",)
