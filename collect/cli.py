@@ -36,7 +36,7 @@ log = logging.getLogger(__name__)
 # Fields a dataset's config records only when they differ from these (what every dataset
 # before them was made with), so that the folders of earlier versions still resume.
 UNRECORDED = {"schedule": "long", "modality": "rgb", "appearance": "fixed", "render": "cpu", "policy": "random",
-              "sleep": False}
+              "sleep": False, "still": 0.0}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,6 +95,13 @@ class CollectConfig:
     found or solved) until the arm touches it. The same steps, each cheaper while the object
     sleeps; it changes the physics a little, so it is recorded with the data (how much it moves
     the labels: docs/benchmarks.md, "Sleeping objects"). Off by default, as for every dataset so far."""
+    still: float = 0.0
+    """Grasps and pushes: after the drop's settle, wait up to this many s more until the object
+    is at rest (slower than 5 mm/s and 0.05 rad/s) before the frame is drawn, as a poke's
+    episode always does. 0 (every dataset so far): drawn 0.2 s after the drop (the short
+    schedule: at most 0.06 s after), when some objects of other sets are still moving; each
+    row records the object's velocity at the frame, and the summary counts the frames drawn
+    while it moved (frames_moving)."""
     policy: str = "random"
     """Grasp only: the registered grasp policy that draws each grasp (pushgrasp.episodes.policies):
     random (a point of the object and one of 18 angles, every dataset so far), near-heuristic (the
@@ -136,6 +143,11 @@ class CollectConfig:
             raise ValueError(f"--schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
         if self.schedule != "long" and self.task != "grasp":
             raise ValueError(f"--schedule times grasps; it does not apply to --task {self.task}")
+        if not self.still >= 0:
+            raise ValueError(f"--still is a time in s, at least 0, got {self.still}")
+        if self.still and self.task == "poke":
+            raise ValueError("--still waits for grasps and pushes; a poke's episode always waits until the object "
+                             "is at rest")
         if self.model is not None and self.task != "grasp":
             raise ValueError(f"--model chooses grasps; it does not apply to --task {self.task}")
         if self.policy != "random":
@@ -203,9 +215,11 @@ _WORKER: dict = {}
 
 def _init_worker(objects_root: str | None, split: str, task: str, model: str | None = None,
                  schedule: str = "long", modality: str = "rgb", keep_workcells: int | None = None,
-                 processes: int | None = None, policy: str = "random", sleep: bool = False) -> None:
+                 processes: int | None = None, policy: str = "random", sleep: bool = False,
+                 still: float = 0.0) -> None:
     """A worker's set-up. ``processes``: how many workers share this machine (None: one per core,
-    as a Ray node runs them), for the default bound on workcells; ``sleep``: its workcells'."""
+    as a Ray node runs them), for the default bound on workcells; ``sleep``: its workcells';
+    ``still``: the grasp's or push's wait for rest before the frame."""
     from pushgrasp.assets.index import load_objects
     from pushgrasp.envs.workcell import Workcell, WorkcellCache, workcell_bound
 
@@ -220,7 +234,7 @@ def _init_worker(objects_root: str | None, split: str, task: str, model: str | N
     from pushgrasp.envs.primitives import SCHEDULES
 
     _WORKER["episode_args"] = {"heights": modality == "rgbd"} | (
-        {"schedule": SCHEDULES[schedule]} if task == "grasp" else {})
+        {"schedule": SCHEDULES[schedule]} if task == "grasp" else {}) | ({"still": still} if still else {})
 
 
 def _policy(task: str, policy: str, model: str | None):
@@ -272,8 +286,11 @@ def _write_shard(cfg: CollectConfig, index: int, out: str, fields: dict, outcome
             discarded[str(outcome)] += 1
         else:
             writer.add(outcome)
+    from pushgrasp.envs.workcell import moving
+
     stats = {"episodes": len(outcomes), "rows": len(writer.rows),
-             "successes": sum(int(r.get(S.SUCCESS, 0)) for r in writer.rows), "discarded": dict(discarded), **stats}
+             "successes": sum(int(r.get(S.SUCCESS, 0)) for r in writer.rows), "discarded": dict(discarded),
+             "frames_moving": sum(bool(moving(r[S.OBJECT_VELOCITY])) for r in writer.rows), **stats}
     inputs = {"object_index_hash": fields["objects"], **_WORKER["identity"]}
     writer.attrs = {S.ATTR_CONFIG: fields, S.ATTR_STATS: stats, S.ATTR_FIRST_EPISODE: first, S.ATTR_INPUTS: inputs}
     writer.finalize()
@@ -312,7 +329,8 @@ def _run_shards_in_worlds(cfg: CollectConfig, todo: list[int], out: str, fields:
     from pushgrasp.envs.workcell import WorkcellCache
     from pushgrasp.episodes.tasks import Discard
 
-    _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality, policy=cfg.policy)
+    _init_worker(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality, policy=cfg.policy,
+                 still=cfg.still)
     worlds = BatchedWorkcells(_WORKER["objects"], cfg.worlds, cfg.device, render=cfg.render)
     cells = WorkcellCache(len(_WORKER["objects"]))  # every object's workcell kept: worlds' views share them
     episodes = [i for index in todo for i in range(index * cfg.shard_size,
@@ -487,6 +505,10 @@ def _summary(cfg: CollectConfig, fields: dict, results: list[dict], done: list[d
         "successes": sum(r["successes"] for r in results) if grasp else None,
         "success_rate": (sum(r["successes"] for r in results) / rows) if grasp and rows else None,
         "discarded": dict(discarded), "shards": len(results), "shards_resumed": len(done),
+        # rows whose frame was drawn while the object moved (Workcell.at_rest's test), over the
+        # shards that count them (those of older versions do not)
+        "frames_moving": sum(r["frames_moving"] for r in results if "frames_moving" in r),
+        "frames_counted": sum(r["rows"] for r in results if "frames_moving" in r),
         "wall_seconds": wall, "episodes_per_second": ran_episodes / wall if wall > 0 and ran_episodes else None,
         "physics_seconds": sum(r["step_seconds"] for r in ran),
         "physics_steps_per_episode": (sum(r["physics_steps"] for r in counted) / sum(r["episodes"] for r in counted)
@@ -551,7 +573,7 @@ def _collect(cfg: CollectConfig, out: Path, fields: dict) -> dict:
                           init=_init_worker,
                           initargs=(cfg.objects, cfg.split, cfg.task, cfg.model, cfg.schedule, cfg.modality,
                                     cfg.keep_workcells, workers if cfg.backend == "local" else None, cfg.policy,
-                                    cfg.sleep))
+                                    cfg.sleep, cfg.still))
     for r in shards:
         record(r)
     bar.close()
@@ -591,7 +613,17 @@ def main(argv: list[str] | None = None) -> int:
     print(f"collect {s['task']}/{s['split']}: {s['written']} of {s['episodes']} episodes written{rate}; "
           f"discarded {_discarded(s['discarded'])}; {s['wall_seconds']:.1f} s, {eps}"
           f" -> {Path(cfg.out) / summary_name(cfg.task, cfg.split)}")
+    if s["frames_moving"]:
+        print(f"collect: {_moving(s['frames_moving'], s['frames_counted'])}; --still S waits up to S s for rest "
+              f"before the frame (other data: a new --out)")
     return 0
+
+
+def _moving(moved: int, counted: int) -> str:
+    from pushgrasp.envs.workcell import REST_SPEED, REST_SPIN
+
+    return (f"{moved} of {counted} frames ({moved / counted:.1%}) were drawn while the object still moved "
+            f"(at {REST_SPEED * 1000:g} mm/s or {REST_SPIN:g} rad/s or more)")
 
 
 def _discarded(reasons: dict) -> str:

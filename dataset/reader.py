@@ -99,16 +99,29 @@ def load_task(folders: list[str | Path], task: str, split: str, fields: list[str
 
 
 def _read(folders: list[str | Path], task: str, split: str, fields: list[str] | None) -> dict:
+    """Every field that all the shards hold (of ``fields`` if given). A field some shards hold
+    and others lack (an optional one) is left out when ``fields`` is None and refused when it is
+    asked for, so that the arrays returned always have one row per episode."""
     out: dict[str, list] = {}
-    for path in shard_paths(folders, task, split):
+    lacking: dict[str, Path] = {}
+    paths = shard_paths(folders, task, split)
+    for path in paths:
         try:
             with h5py.File(path, "r") as f:
                 check_shard(f, path, task)
                 for key in fields or f.keys():
                     if key in f:
                         out.setdefault(key, []).append(f[key][()])
+                    else:
+                        lacking.setdefault(key, path)
         except OSError as err:
             raise DatasetError(f"{path} cannot be read as HDF5 (truncated or foreign file): {err}") from None
+    for key in [k for k in out if len(out[k]) < len(paths)]:
+        if fields is not None:
+            raise DatasetError(f"{len(out[key])} of the {len(paths)} {task}/{split} shards hold the field "
+                               f"{key!r}, the others not ({lacking[key]} is one); read them apart, or "
+                               f"re-collect one folder with the other's options")
+        del out[key]
     return {k: np.concatenate(v) for k, v in out.items()}
 
 

@@ -37,6 +37,7 @@ OBJECT_ID = "object_id"
 EPISODE_SEED = "episode_seed"
 EPISODE_INDEX = "episode_index"
 OBJECT_POSE = "object_pose"
+OBJECT_VELOCITY = "object_velocity"  # not required: shards of version 2 made before it lack it
 MATERIAL = "material"  # version 2: the object's material class (simulator truth, for ceilings)
 OBJECT_EXTENT = "object_extent"  # version 2: the object's largest dimension, m
 # grasp
@@ -93,7 +94,8 @@ class Field:
     unit: str
     meaning: str
     optional: bool = False
-    """Written only when asked (--save-images, --modality rgbd); the reader never requires it."""
+    """The reader never requires it: written only when asked (--save-images, --modality rgbd),
+    or added to the format after shards of its version were made (object_velocity)."""
     read_v1: bool = False
     """Required also of a version-1 grasp shard."""
 
@@ -115,6 +117,9 @@ COMMON = {
                         read_v1=True),
     EPISODE_INDEX: Field("i8", (), "", "the episode's index in the run"),
     OBJECT_POSE: Field("f4", (7,), "m, quaternion (w, x, y, z)", "object pose when the image was taken"),
+    OBJECT_VELOCITY: Field("f4", (6,), "m/s, rad/s", "the object's linear and angular velocity when the image "
+                           "was taken; simulator truth (an image of an object still moving may not show the "
+                           "scene the action met)", optional=True),
     MATERIAL: Field("S", (), "", "the object's material class; simulator truth, read only by the ceilings"),
     OBJECT_EXTENT: Field("f4", (), "m", "the object's largest dimension; simulator truth, read only by the ceilings"),
 }

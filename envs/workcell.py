@@ -57,6 +57,14 @@ PROBE_IMPEDANCE = 0.95  # MuJoCo impedance of the probe-object contact, the same
 _GL_LOGGED = False
 
 
+def moving(velocity: np.ndarray, speed: float = REST_SPEED, spin: float = REST_SPIN) -> np.ndarray:
+    """Whether an object of ``velocity`` ((..., 6): linear m/s, angular rad/s, as
+    ``Workcell.object_velocity``, or a dataset's rows of them) moves at ``speed`` or faster, or
+    turns at ``spin`` or faster: ``Workcell.at_rest``'s test, negated."""
+    v = np.asarray(velocity, dtype=np.float64)
+    return (np.linalg.norm(v[..., :3], axis=-1) >= speed) | (np.linalg.norm(v[..., 3:], axis=-1) >= spin)
+
+
 class PhysicsError(RuntimeError):
     """The simulation diverged; the message names MuJoCo's warning. Discard the episode."""
 
@@ -237,7 +245,8 @@ class Workcell:
         return self.data.qvel[dof:dof + 6].copy()
 
     def at_rest(self, speed: float = REST_SPEED, spin: float = REST_SPIN) -> bool:
-        """Whether the object moves slower than ``speed`` m/s and turns slower than ``spin`` rad/s."""
+        """Whether the object moves slower than ``speed`` m/s and turns slower than ``spin`` rad/s
+        (``moving``'s test, on this object now)."""
         v = self.object_velocity()
         return bool(np.linalg.norm(v[:3]) < speed and np.linalg.norm(v[3:]) < spin)
 

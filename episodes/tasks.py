@@ -30,8 +30,14 @@ from pushgrasp.episodes.scene import (
 POKE_STILL = 1.0  # s, the longest wait for the object to come to rest before a poke
 
 
-def _common(cell: Workcell, pose: np.ndarray) -> dict:
-    return {S.OBJECT_ID: cell.obj.object_id, S.OBJECT_POSE: pose.astype(np.float32),
+def _at_frame(cell: Workcell) -> dict:
+    """The object's pose and velocity as the frame was drawn (read before the policy acts)."""
+    return {S.OBJECT_POSE: cell.object_pose().astype(np.float32),
+            S.OBJECT_VELOCITY: cell.object_velocity().astype(np.float32)}
+
+
+def _common(cell: Workcell, at_frame: dict) -> dict:
+    return {S.OBJECT_ID: cell.obj.object_id, **at_frame,
             S.MATERIAL: cell.obj.material["name"], S.OBJECT_EXTENT: np.float32(cell.obj.extent)}
 
 
@@ -52,18 +58,20 @@ def execute_push(cell: Workcell, action: PushAction):
 
 
 def grasp_episode(cell: Workcell, rng: np.random.Generator, policy, save_images: bool = False,
-                  heights: bool = False, schedule: GraspSchedule = SCHEDULES["long"]) -> dict:
+                  heights: bool = False, schedule: GraspSchedule = SCHEDULES["long"], still: float = 0.0) -> dict:
     """Drop the object, let ``policy`` choose a grasp from the overhead frame, grasp, each
     phase as long as ``schedule`` says. With ``heights`` (as with every task) the row also holds
-    the height seen in each image's window (``--modality rgbd``)."""
-    settle, still = schedule.settle_phases()
-    obs = observe(cell, rng, still=still, settle=settle)
-    pose = cell.object_pose()
+    the height seen in each image's window (``--modality rgbd``); ``still`` (as with pushes):
+    after the schedule's settle, wait up to this many s more until the object is at rest
+    before the frame is drawn."""
+    settle, until_rest = schedule.settle_phases()
+    obs = observe(cell, rng, still=until_rest + still, settle=settle)
+    at_frame = _at_frame(cell)
     action = policy(obs, rng)
     uv = action.pixel if action.pixel is not None else obs.camera.table_to_pixel(np.asarray(action.xy)[None])[0]
     outcome = execute_grasp(cell, action, schedule)
     check_on_table(cell)
-    row = _common(cell, pose) | {
+    row = _common(cell, at_frame) | {
         S.PATCH: obs.camera.crop(obs.rgb, action.xy, S.PATCH_SIZE, S.IMAGE_SIZE),
         S.ANGLE_INDEX: np.int64(action.angle_index),
         S.SUCCESS: np.uint8(outcome.success),
@@ -79,14 +87,14 @@ def grasp_episode(cell: Workcell, rng: np.random.Generator, policy, save_images:
 
 
 def push_episode(cell: Workcell, rng: np.random.Generator, policy, save_images: bool = False,
-                 heights: bool = False) -> dict:
+                 heights: bool = False, still: float = 0.0) -> dict:
     """Object at rest, image, the policy's push, image again once the object settled.
 
     Whether the push moved the object is stored (``contact``); a push that missed keeps its
     row, and ``train-mtl`` leaves it out of the push loss unless asked to keep it.
     """
-    obs = observe(cell, rng)
-    before = cell.object_pose()
+    obs = observe(cell, rng, still=still)
+    before = _at_frame(cell)
     action = policy(obs, rng)
     outcome = execute_push(cell, action)
     check_on_table(cell)
@@ -121,7 +129,7 @@ def poke_episode(cell: Workcell, rng: np.random.Generator, policy=None, save_ima
 
         policy = make("poke", "random")
     obs = observe(cell, rng, still=POKE_STILL)  # a rolling object would slip from under the probe
-    pose = cell.object_pose()
+    at_frame = _at_frame(cell)
     for xy in policy(obs, rng):
         spot = poke_pose(cell, float(xy[0]), float(xy[1]), obs.height)
         if spot is not None:
@@ -130,7 +138,7 @@ def poke_episode(cell: Workcell, rng: np.random.Generator, policy=None, save_ima
         raise Discard("no spot to poke")
     outcome = guarded(poke, cell, float(xy[0]), float(xy[1]), spot)
     check_on_table(cell)
-    row = _common(cell, pose) | {
+    row = _common(cell, at_frame) | {
         S.IMAGE: obs.camera.crop(obs.rgb, xy, S.POKE_WINDOW, S.IMAGE_SIZE),
         S.RESPONSE: np.array(outcome.response, dtype=np.float32),
         S.FORCE: outcome.force,

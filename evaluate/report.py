@@ -129,6 +129,18 @@ def plot_objects(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def _moving_note(r: dict) -> list[str]:
+    """A line when some of the episodes' frames were drawn while the object still moved (every
+    policy of an evaluation sees the same frames)."""
+    from pushgrasp.envs.workcell import REST_SPEED, REST_SPIN
+
+    moved, seen = r.get("frames_moving", 0), r.get("frames_counted", 0)
+    if not moved:
+        return []
+    return [f"grasp  {moved} of {seen} frames ({moved / seen:.1%}) were drawn while the object still moved (at "
+            f"{REST_SPEED * 1000:g} mm/s or {REST_SPIN:g} rad/s or more; --still S waits up to S s for rest first)"]
+
+
 def format_table(results: dict) -> str:
     lines = []
     for task, res in results.items():
@@ -149,4 +161,6 @@ def format_table(results: dict) -> str:
             else:
                 extra = f"  corr(slope) {r['correlation_slope']:.2f}" if "correlation_slope" in r else ""
                 lines.append(f"poke   {policy:{w}s} MSE (normalised) {r['mse_normalised']:.3f}{extra}  n={r['trials']}")
+        if task == "grasp" and res:
+            lines += _moving_note(next(iter(res.values())))
     return "\n".join(lines)

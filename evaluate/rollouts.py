@@ -123,8 +123,10 @@ def grasp_episode(eps: EvalEpisodes, i: int, policies: dict, draw: bool) -> tupl
         except Discard as err:
             log.info("grasp episode %d discarded for every policy: %s", i, err)
             return [], []
+        moving = int(not cell.at_rest())  # as the frame was drawn, before the policy acts
         row = _grasp_row(i, name, cell, obs, policy, stream(eps.seed_of(i), "grasp", name))
-        rows.append({"task": "grasp", "episode": i, "policy": name, "object_id": cell.obj.object_id, **row})
+        rows.append({"task": "grasp", "episode": i, "policy": name, "object_id": cell.obj.object_id,
+                     "moving": moving, **row})
         if draw:
             xy = np.array([row["x"], row["y"]])
             drawn.append((f"grasp ep{i} {name}: {row['reason']}", report.draw_grasp(cell, obs.rgb, xy, row["angle_index"])))
@@ -132,7 +134,9 @@ def grasp_episode(eps: EvalEpisodes, i: int, policies: dict, draw: bool) -> tupl
 
 
 def summarise_grasp(rows: list[dict], names: list[str]) -> dict:
-    """Success rate of each policy with its Wilson interval, and each baseline paired with the model."""
+    """Success rate of each policy with its Wilson interval, and each baseline paired with the
+    model; and how many of its episodes' frames were drawn while the object still moved
+    (``frames_moving`` of ``frames_counted``: rows resumed from older versions do not say)."""
     episodes = {r["episode"] for r in rows if r["policy"] == names[0]}
     rows = [r for r in rows if r["episode"] in episodes]
     model = [r["success"] for r in rows if r["policy"] == "model"]
@@ -140,8 +144,10 @@ def summarise_grasp(rows: list[dict], names: list[str]) -> dict:
     result = {}
     for name in names:
         s = [r["success"] for r in rows if r["policy"] == name]
+        seen = [r["moving"] for r in rows if r["policy"] == name and r.get("moving") is not None]
         result[name] = {"success_rate": sum(s) / len(s) if s else float("nan"), "trials": len(s),
-                        "successes": sum(s), "ci95": list(wilson(sum(s), len(s)))}
+                        "successes": sum(s), "ci95": list(wilson(sum(s), len(s))),
+                        "frames_moving": sum(seen), "frames_counted": len(seen)}
         if name != "model" and model:
             result[name]["paired_with_model"] = {**mcnemar(model, s), **difference_by_object(model, s, objects)}
     return result

@@ -204,8 +204,8 @@ def _load(cfg: TrainConfig, task: str, split: str) -> dict:
     if cfg.modality == "rgb":
         return d
     for key in S.IMAGE_FIELDS[task]:
-        if len(d.get(S.height_of(key), ())) != len(d[key]):
-            raise DatasetError(f"not every {task} shard in {', '.join(cfg.data)} holds {S.height_of(key)!r}, which "
+        if S.height_of(key) not in d:  # (the reader refuses shards of which some hold it and some not)
+            raise DatasetError(f"no {task} shard in {', '.join(cfg.data)} holds {S.height_of(key)!r}, which "
                                f"--modality rgbd needs; collect with 'collect --task {task} --modality rgbd' into "
                                f"another --out")
         d[key] = with_height(d[key], d.pop(S.height_of(key)))

@@ -162,10 +162,20 @@ def test_a_frame_drawn_at_rest_waits_only_for_a_moving_object(run_dir, tmp_path,
         at_rest[str(i)] = cell.at_rest()
     assert len(rows["now"]) == 8 and 0 < sum(at_rest.values()) < 4  # these seeds have both kinds
     for now, rest in zip(rows["now"], rows["rest"], strict=True):
+        assert int(now["moving"]) == (not at_rest[now["episode"]])  # each row says which frame moved
         if at_rest[now["episode"]]:
             assert rest == now
         else:  # the frame drawn later sees the object where it came to rest
             assert (rest["x"], rest["y"]) != (now["x"], now["y"])
+    from pushgrasp.evaluate.report import format_table
+
+    results = json.loads((tmp_path / "now" / "results.json").read_text())
+    moved = 4 - sum(at_rest.values())
+    for policy in ("model", "heuristic"):  # the same frames for every policy
+        assert (results["grasp"][policy]["frames_moving"], results["grasp"][policy]["frames_counted"]) == (moved, 4)
+    assert f"{moved} of 4 frames" in format_table(results)
+    resumed = {p: {k: v for k, v in r.items() if not k.startswith("frames_")} for p, r in results["grasp"].items()}
+    assert "frames" not in format_table({"grasp": resumed})  # rows of older versions do not say: no line
     assert _key(EvalConfig(**cfg)) != _key(EvalConfig(**cfg, still=0.5))
     assert _key(EvalConfig(**cfg)) == _key(EvalConfig(**cfg, still=0.0))  # evaluations of record resume
     assert evaluate(["--checkpoint", str(run_dir), "--task", "grasp", "--episodes", "1", "--still", "-1",

@@ -26,8 +26,9 @@ def test_small_run_fields(tmp_path, task):
     d = load_task([tmp_path], task, "train")
     n = len(d[S.OBJECT_ID])
     assert n == summary["written"] > 0
-    assert set(d) == set(S.required(task))  # no --save-images: every required field, no other
-    for key, field in S.required(task).items():
+    # no --save-images: every required field and the object's velocity at the frame, no other
+    assert set(d) == set(S.required(task)) | {S.OBJECT_VELOCITY}
+    for key, field in (S.required(task) | {S.OBJECT_VELOCITY: S.FIELDS[task][S.OBJECT_VELOCITY]}).items():
         assert d[key].shape[0] == n and d[key].ndim == 1 + len(field.shape)
         assert all(s is None or s == got for s, got in zip(field.shape, d[key].shape[1:], strict=False))
         assert d[key].dtype.kind == "S" if field.dtype == "S" else d[key].dtype == np.dtype(field.dtype), key
@@ -438,3 +439,50 @@ def test_summary_line_names_each_discard_reason_once():
     from pushgrasp.collect.cli import _discarded
     assert _discarded({}) == "0"
     assert _discarded({"no contact": 1, "diverged": 2}) == "3 (diverged 2, no contact 1)"
+
+
+def test_rows_record_the_objects_velocity_and_still_waits_only_for_moving_ones(tmp_path, capsys):
+    """Each row holds the object's velocity as its frame was drawn and the summary counts the
+    frames of objects still moving; --still draws those later, at rest, and leaves the episodes
+    of objects already at rest as they were."""
+    from pushgrasp.envs.workcell import moving
+
+    n = 34  # seed 0's grasp episode 33 drops proc_0093, which still rolls 0.2 s after the drop
+    runs = {}
+    for name, still in (("now", 0.0), ("rest", 0.5)):
+        summary = _collect(tmp_path / name, "grasp", n=n, shard_size=17, still=still)
+        d = load_task([tmp_path / name], "grasp", "train")
+        runs[name] = d, moving(d[S.OBJECT_VELOCITY])
+        assert summary["frames_moving"] == runs[name][1].sum() and summary["frames_counted"] == summary["written"]
+    (now, moved), (rest, moved_rest) = runs["now"], runs["rest"]
+    assert np.array_equal(now[S.EPISODE_INDEX], rest[S.EPISODE_INDEX])
+    at = int(np.flatnonzero(now[S.EPISODE_INDEX] == 33)[0])
+    assert now[S.OBJECT_ID][at] == b"proc_0093" and moved[at] and not moved_rest[at]
+    assert np.linalg.norm(rest[S.OBJECT_VELOCITY][at, :3]) < np.linalg.norm(now[S.OBJECT_VELOCITY][at, :3])
+    for key in (S.PATCH, S.SUCCESS, S.OBJECT_POSE, S.GRASP_XY):  # at rest at 0.2 s: the same episode
+        assert np.array_equal(now[key][~moved], rest[key][~moved]), key
+    assert not np.array_equal(now[S.OBJECT_POSE][at], rest[S.OBJECT_POSE][at])
+    shard = json.loads(h5py.File(next((tmp_path / "now").glob("grasp-train-*.h5"))).attrs["stats"])
+    assert "frames_moving" in shard
+    config = json.loads((tmp_path / "rest" / "collect-grasp-train.json").read_text())
+    assert config.get("still") == 0.5 and "still" not in json.loads(
+        (tmp_path / "now" / "collect-grasp-train.json").read_text())  # earlier folders resume
+    for args, why in ((["--task", "poke", "--still", "0.5"], "always waits"), (["--task", "grasp", "--still", "-1"], "--still")):
+        assert main([*args, "--n", "2", "--out", str(tmp_path / "bad")]) == 2
+        assert why in capsys.readouterr().err and not (tmp_path / "bad").exists()
+
+
+def test_a_field_some_shards_lack_is_left_out_or_refused_when_asked_for(tmp_path):
+    """Shards of one folder made before and after an optional field joined the format: read
+    whole, every array has one row per episode; asked for by name, the field is refused."""
+    from pushgrasp.dataset.reader import DatasetError
+
+    _collect(tmp_path, "grasp", n=4, shard_size=2)
+    first = sorted(tmp_path.glob("grasp-train-*.h5"))[0]
+    with h5py.File(first, "a") as f:
+        del f[S.OBJECT_VELOCITY]
+    d = load_task([tmp_path], "grasp", "train")
+    assert S.OBJECT_VELOCITY not in d and {len(v) for v in d.values()} == {4}
+    with pytest.raises(DatasetError, match="1 of the 2 grasp/train shards hold the field 'object_velocity'"):
+        load_task([tmp_path], "grasp", "train", [S.SUCCESS, S.OBJECT_VELOCITY])
+    assert len(load_task([tmp_path], "grasp", "train", [S.SUCCESS])[S.SUCCESS]) == 4

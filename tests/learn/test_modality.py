@@ -87,8 +87,8 @@ def test_training_stacks_the_height_and_refuses_data_without_it(folders, tmp_pat
     with pytest.raises(DatasetError, match="'patch_height', which --modality rgbd needs"):
         load_training_data(TrainConfig(data=(str(folders["rgb"]),), out=str(tmp_path / "s"), n_grasp=10,
                                        modality="rgbd"))
-    # a folder of both kinds: some shards lack the heights, which is refused the same way
-    with pytest.raises(DatasetError, match="not every grasp shard"):
+    # folders of both kinds: some shards lack the heights, which the reader refuses, naming the field
+    with pytest.raises(DatasetError, match="grasp/train shards hold the field 'patch_height', the others not"):
         load_training_data(TrainConfig(data=(str(folders["rgb"]), str(folders["rgbd"])), out=str(tmp_path / "t"),
                                        n_grasp=10, modality="rgbd"))
 
