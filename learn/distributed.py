@@ -71,7 +71,11 @@ def setup(use_cuda: bool) -> Ranks:
 
 
 def close(ranks: Ranks) -> None:
+    """Leave the process group once every rank is done with it: a rank that tore down its gloo
+    connections while another still ran its last work was once seen to abort ("terminate called
+    without an active exception"), so the ranks meet at a barrier first."""
     if ranks.world > 1 and torch.distributed.is_initialized():
+        torch.distributed.barrier()
         torch.distributed.destroy_process_group()
 
 
