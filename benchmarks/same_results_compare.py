@@ -36,9 +36,16 @@ def run_outputs(a: Path, b: Path) -> list[str]:
     ma, mb = (json.loads((x / "r/metrics.json").read_text()) for x in (a, b))
     out += [f"metric {k}: {ma[k]} / {mb.get(k)}" for k in ma if "second" not in k and ma[k] != mb.get(k)]
     ra, rb = (json.loads((x / "e/results.json").read_text()) for x in (a, b))
-    if ra != rb:
-        out.append("results.json differ")
+    out += [f"results.json {path} differs" for path in differing(ra, rb)]
     return out
+
+
+def differing(x, y, path: str = "") -> list[str]:
+    """The key paths at which two JSON values differ (a key in one only counts)."""
+    if isinstance(x, dict) and isinstance(y, dict):
+        return [p for k in sorted(set(x) | set(y), key=str)
+                for p in (differing(x[k], y[k], f"{path}/{k}") if k in x and k in y else [f"{path}/{k}"])]
+    return [] if x == y else [path or "/"]
 
 
 def main() -> int:
