@@ -160,6 +160,10 @@ def test_collect_with_the_warp_backend_writes_the_same_shards_and_resumes(tmp_pa
     for key in (S.OBJECT_ID, S.EPISODE_SEED, S.EPISODE_INDEX, S.ANGLE_INDEX):
         assert np.array_equal(a[key], b[key]), key
     assert (a[S.SUCCESS] == b[S.SUCCESS]).sum() >= 3
+    from pushgrasp.envs.workcell import moving
+
+    moved = moving(b[S.OBJECT_VELOCITY])  # the worlds' velocities at the frame, as C MuJoCo's
+    assert warp["frames_moving"] == moved.sum() and moved[2] and moving(a[S.OBJECT_VELOCITY])[2]  # proc_0023 rolls
     again = run(CollectConfig(out=str(tmp_path / "warp"), backend="warp", worlds=2, device="cpu", **common))
     assert again["shards_resumed"] == 2  # finished shards are not run again, whatever --worlds
     with pytest.raises(ValueError, match="another config"):  # C MuJoCo's shards are not extended with float32 ones
