@@ -88,7 +88,8 @@ def grasp_episode(cell: Workcell, rng: np.random.Generator, policy, save_images:
 
 def push_episode(cell: Workcell, rng: np.random.Generator, policy, save_images: bool = False,
                  heights: bool = False, still: float = 0.0) -> dict:
-    """Object at rest, image, the policy's push, image again once the object settled.
+    """Object dropped (with ``still``, left until at rest), image, the policy's push, image
+    again once the object settled.
 
     Whether the push moved the object is stored (``contact``); a push that missed keeps its
     row, and ``train-mtl`` leaves it out of the push loss unless asked to keep it.
