@@ -14,7 +14,6 @@ foresees where the centroid grasp fails.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
 
@@ -23,13 +22,13 @@ import numpy as np
 
 def scored(spec: str) -> tuple[np.ndarray, np.ndarray]:
     """RUN:POLICY -> (scores, held) of its grasp episodes that carry a score; exits unless some do."""
+    from pushgrasp.evaluate.cli import grasp_rows
+
     folder, _, policy = spec.rpartition(":")
     path = Path(folder) / "episodes.csv"
     if not folder or not path.is_file():
         sys.exit(f"{spec}: expected RUN_FOLDER:POLICY with RUN_FOLDER/episodes.csv")
-    with open(path, newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r["policy"] == policy and r["task"] == "grasp"
-                and r.get("model_probability") not in (None, "")]
+    rows = [r for r in grasp_rows(folder, policy).values() if r.get("model_probability") not in (None, "")]
     if not rows:
         sys.exit(f"{path}: no scored grasp episodes of policy {policy!r}")
     return (np.array([float(r["model_probability"]) for r in rows]),

@@ -614,16 +614,11 @@ def main(argv: list[str] | None = None) -> int:
           f"discarded {_discarded(s['discarded'])}; {s['wall_seconds']:.1f} s, {eps}"
           f" -> {Path(cfg.out) / summary_name(cfg.task, cfg.split)}")
     if s["frames_moving"]:
-        print(f"collect: {_moving(s['frames_moving'], s['frames_counted'])}; --still S waits up to S s for rest "
-              f"before the frame (other data: a new --out)")
+        from pushgrasp.episodes.scene import moving_frames
+
+        print(f"collect: {moving_frames(s['frames_moving'], s['frames_counted'])}); --still S waits up to S s for "
+              f"rest before the frame (other data: a new --out)")
     return 0
-
-
-def _moving(moved: int, counted: int) -> str:
-    from pushgrasp.envs.workcell import REST_SPEED, REST_SPIN
-
-    return (f"{moved} of {counted} frames ({moved / counted:.1%}) were drawn while the object still moved "
-            f"(at {REST_SPEED * 1000:g} mm/s or {REST_SPIN:g} rad/s or more)")
 
 
 def _discarded(reasons: dict) -> str:

@@ -80,6 +80,15 @@ def observe(cell: Workcell, rng: np.random.Generator, still: float = 0.0, settle
     return look(cell)
 
 
+def moving_frames(moved: int, counted: int) -> str:
+    """How many of ``counted`` frames were drawn while the object still moved, in words (the
+    count ``collect`` and ``evaluate-in-sim`` print)."""
+    from pushgrasp.envs.workcell import REST_SPEED, REST_SPIN
+
+    return (f"{moved} of {counted} frames ({moved / counted:.1%}) were drawn while the object still moved "
+            f"(at {REST_SPEED * 1000:g} mm/s or {REST_SPIN:g} rad/s or more")
+
+
 def look(cell: Workcell) -> Observation:
     """The overhead frame of the scene as it is now."""
     rgb, height = cell.render_rgb_height()

@@ -132,13 +132,12 @@ def plot_objects(rows: list[dict], path: Path) -> None:
 def _moving_note(r: dict) -> list[str]:
     """A line when some of the episodes' frames were drawn while the object still moved (every
     policy of an evaluation sees the same frames)."""
-    from pushgrasp.envs.workcell import REST_SPEED, REST_SPIN
+    from pushgrasp.episodes.scene import moving_frames
 
     moved, seen = r.get("frames_moving", 0), r.get("frames_counted", 0)
     if not moved:
         return []
-    return [f"grasp  {moved} of {seen} frames ({moved / seen:.1%}) were drawn while the object still moved (at "
-            f"{REST_SPEED * 1000:g} mm/s or {REST_SPIN:g} rad/s or more; --still S waits up to S s for rest first)"]
+    return [f"grasp  {moving_frames(moved, seen)}; --still S waits up to S s for rest first)"]
 
 
 def format_table(results: dict) -> str:
