@@ -4,6 +4,8 @@
 
 Episodes are matched by ``episode_index`` (an episode discarded in one is left out).
 - grasp: how many success labels agree, with a Wilson 95% interval, and each side's success rate;
+  then the same split by whether the episode drew the same grasp point (a frame drawn from
+  another state can draw another point of the silhouette) and how far the others moved;
 - push: how far apart the object ends (``pose_after``, table plane, mm: median, 90th
   percentile, largest) beside how far the push moved it, and how many "missed" flags agree;
 - poke: the slope of force against depth (N/mm), how far apart (median, 90th percentile,
@@ -35,6 +37,8 @@ def matched(a: str, b: str, task: str) -> tuple[dict, dict]:
 
 def agreement(x: np.ndarray, y: np.ndarray) -> str:
     agree, n = int((x == y).sum()), len(x)
+    if not n:
+        return "none of 0"
     lo, hi = wilson(agree, n)
     return f"{agree} of {n} ({agree / n:.1%}, [{lo:.1%}, {hi:.1%}])"
 
@@ -54,6 +58,13 @@ def main(argv=None):
     if args.task == "grasp":
         sa, sb = a[S.SUCCESS].astype(bool), b[S.SUCCESS].astype(bool)
         print(f"{head} labels agree on {agreement(sa, sb)}; success {sa.mean():.1%} / {sb.mean():.1%}")
+        moved = np.linalg.norm(a[S.GRASP_XY] - b[S.GRASP_XY], axis=1) * 1000
+        same = moved == 0
+        print(f"  grasp point the same in {int(same.sum())} of {len(same)}: labels agree on "
+              f"{agreement(sa[same], sb[same])}")
+        if not same.all():
+            print(f"  grasp point moved in {int((~same).sum())}: labels agree on {agreement(sa[~same], sb[~same])}; "
+                  f"it moved {spread(moved[~same])} mm")
     elif args.task == "push":
         apart = np.linalg.norm(a[S.POSE_AFTER][:, :2] - b[S.POSE_AFTER][:, :2], axis=1) * 1000
         moved = np.linalg.norm(a[S.POSE_AFTER][:, :2] - a[S.OBJECT_POSE][:, :2], axis=1) * 1000
