@@ -71,12 +71,16 @@ def main(argv=None):
         print(f"{head} the object ends {spread(apart)} mm apart; the push moved it median {np.median(moved):.1f} mm; "
               f"'missed' agrees on {agreement(a[S.CONTACT], b[S.CONTACT])}")
     else:
-        touched = (a[S.CONTACT] == 1) & (b[S.CONTACT] == 1)
-        slope_a, slope_b = a[S.RESPONSE][touched, 0], b[S.RESPONSE][touched, 0]
-        apart = np.abs(slope_a - slope_b)
-        print(f"{head} slopes {spread(apart)} N/mm apart (median slope {np.median(np.abs(slope_a)):.2f} N/mm; "
-              f"relative: median {np.median(apart / np.maximum(np.abs(slope_a), 1e-9)):.2%}); "
-              f"'touched' agrees on {agreement(a[S.CONTACT], b[S.CONTACT])}")
+        print(f"{head} {poke_figures(a[S.RESPONSE][:, 0], b[S.RESPONSE][:, 0], a[S.CONTACT], b[S.CONTACT])}")
+
+
+def poke_figures(slope_a: np.ndarray, slope_b: np.ndarray, touched_a: np.ndarray, touched_b: np.ndarray) -> str:
+    """How far apart two runs' slopes (N/mm) are where both touched, and how often 'touched' agrees."""
+    both = (touched_a == 1) & (touched_b == 1)
+    apart, slope = np.abs(slope_a[both] - slope_b[both]), np.abs(slope_a[both])
+    return (f"slopes {spread(apart)} N/mm apart (median slope {np.median(slope):.2f} N/mm; "
+            f"relative: median {np.median(apart / np.maximum(slope, 1e-9)):.2%}); "
+            f"'touched' agrees on {agreement(touched_a, touched_b)}")
 
 
 if __name__ == "__main__":

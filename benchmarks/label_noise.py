@@ -30,7 +30,7 @@ def main() -> None:
     from pushgrasp import headless
 
     headless()
-    from label_agreement import agreement, spread  # the same figures as for two collections
+    from label_agreement import agreement, poke_figures, spread  # the same figures as for two collections
     from tqdm import tqdm
 
     from pushgrasp.assets.index import load_objects
@@ -102,12 +102,8 @@ def main() -> None:
         print(f"{head} the object ends {spread(rows[:, 0])} mm apart; the push moved it median "
               f"{np.median(moved):.1f} mm; 'missed' agrees on {agreement(rows[:, 1], rows[:, 2])}")
     else:
-        touched = (rows[:, 2] == 1) & (rows[:, 3] == 1)
-        apart = np.abs(rows[touched, 0] - rows[touched, 1])
-        slope = np.abs(rows[touched, 0])
-        print(f"{head} slopes {spread(apart)} N/mm apart (median slope {np.median(slope):.2f} N/mm; relative: "
-              f"median {np.median(apart / np.maximum(slope, 1e-9)):.2%}); 'touched' agrees on "
-              f"{agreement(rows[:, 2], rows[:, 3])}; {unpokable} moved points could not be poked")
+        print(f"{head} {poke_figures(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3])}; "
+              f"{unpokable} moved points could not be poked")
 
 
 if __name__ == "__main__":
