@@ -43,24 +43,38 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize()
 
 
-def matmul_peak(device: torch.device, repeats: int, dtype: torch.dtype) -> tuple[float, int]:
-    """(FLOP/s, n): the best median over sizes n of an n x n matmul in ``dtype``."""
-    best, best_n = 0.0, 0
-    for n in (1024, 2048, 4096) if device.type == "cpu" else (4096, 8192):
-        a = torch.randn(n, n, device=device, dtype=dtype)
-        b = torch.randn(n, n, device=device, dtype=dtype)
-        torch.mm(a, b)
+def matmul_peak(device: torch.device, repeats: int, dtype: torch.dtype) -> tuple[float, str]:
+    """(FLOP/s, how): the best median over sizes n of an n x n by n x n product in ``dtype``.
+
+    On a CPU the product is timed twice, as ``torch.mm`` (the BLAS library torch was built with)
+    and as a 1x1 convolution (oneDNN, which runs the network's convolutions): the two libraries
+    can pick different vector kernels for one CPU (MKL's sgemm ran at about half of oneDNN's
+    rate on an AMD EPYC with AVX-512), and a peak below what the step itself reaches says
+    nothing. A GPU's is ``torch.mm``'s."""
+    def product(kind: str, n: int):
+        if kind == "mm":
+            a, b = torch.randn(n, n, device=device, dtype=dtype), torch.randn(n, n, device=device, dtype=dtype)
+            return lambda: torch.mm(a, b)
+        x = torch.randn(1, n, n, 1, device=device, dtype=dtype)  # n channels in, n positions
+        w = torch.randn(n, n, 1, 1, device=device, dtype=dtype)  # n channels out: 2 n^3 FLOPs
+        return lambda: torch.nn.functional.conv2d(x, w)
+
+    best, how = 0.0, ""
+    kinds = ("mm", "1x1 convolution") if device.type == "cpu" else ("mm",)
+    for kind, n in itertools.product(kinds, (1024, 2048, 4096) if device.type == "cpu" else (4096, 8192)):
+        run = product(kind, n)
+        run()
         times = []
         for _ in range(repeats):
             _sync(device)
             t = time.perf_counter()
-            torch.mm(a, b)
+            run()
             _sync(device)
             times.append(time.perf_counter() - t)
         rate = 2 * n**3 / statistics.median(times)
         if rate > best:
-            best, best_n = rate, n
-    return best, best_n
+            best, how = rate, f"{n}x{n} by {kind}"
+    return best, how
 
 
 POOL = 4096  # examples per task resident on the device, drawn from as train-mtl draws from its data
@@ -136,9 +150,9 @@ def main(argv: list[str] | None = None) -> None:
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else f"CPU, {torch.get_num_threads()} threads"
     precision = resolved_precision(a.precision, device)
     dtype = torch.bfloat16 if precision == "bf16" else torch.float32
-    peak, n = matmul_peak(device, 5 if device.type == "cpu" else 20, dtype)
+    peak, how = matmul_peak(device, 5 if device.type == "cpu" else 20, dtype)
     print(f"device: {name}; torch {torch.__version__}; precision {precision}{', compiled' if a.compile else ''}")
-    print(f"{precision} matmul peak: {peak / 1e12:.3f} TFLOP/s (median of {n}x{n} matmuls)")
+    print(f"{precision} matmul peak: {peak / 1e12:.3f} TFLOP/s (median of {how})")
     print("| preset | s/iteration | iterations/s | images/s | GFLOP/image (fwd+bwd) | achieved TFLOP/s | of matmul peak |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for arch in a.arch:
