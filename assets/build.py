@@ -343,7 +343,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  skipped {s['skipped']}: {s['reason']}")
     for r in summary["rescaled"]:
         print(f"  rescaled {r['file']} by {r['scale']:.3g} to fit 3-12 cm (units unknown: check it is the object you meant)")
-    return 0 if summary["imported"] > 0 else 1
+    if not summary["imported"]:
+        why = (f"none of the {len(summary['skipped'])} files in {cfg.source} made an object (reasons above)"
+               if summary["skipped"] else f"{cfg.source} holds no files")
+        print(f"build-assets: error: {why}, so no object set was written to {cfg.out}", file=sys.stderr)
+        return 1
+    return 0
 
 
 if __name__ == "__main__":

@@ -117,11 +117,14 @@ def test_import_skips_bad_files_and_names_them(tmp_path):
     assert all(0.03 - 1e-6 <= e for e in extents)
 
 
-def test_import_cli_exit_code_when_nothing_imported(tmp_path):
+def test_import_cli_exit_code_when_nothing_imported(tmp_path, capsys):
     (tmp_path / "src").mkdir()
     (tmp_path / "src" / "a.txt").write_text("x")
     assert build.main(["--source", str(tmp_path / "src"), "--out", str(tmp_path / "o"), "--cache",
                        str(tmp_path / "c"), "--workers", "1"]) == 1
+    err = capsys.readouterr().err
+    assert "error: none of the 1 files in" in err and "no object set was written" in err
+    assert not (tmp_path / "o" / "objects.json").exists()
 
 
 def test_missing_index_is_a_clear_error(tmp_path):
