@@ -344,7 +344,8 @@ def main(argv: list[str] | None = None) -> int:
     for r in summary["rescaled"]:
         print(f"  rescaled {r['file']} by {r['scale']:.3g} to fit 3-12 cm (units unknown: check it is the object you meant)")
     if not summary["imported"]:
-        why = (f"none of the {len(summary['skipped'])} files in {cfg.source} made an object (reasons above)"
+        source = "the procedural draws" if cfg.source == "procedural" else f"the files in {cfg.source}"
+        why = (f"none of the {len(summary['skipped'])} of {source} made an object (reasons above)"
                if summary["skipped"] else f"{cfg.source} holds no files")
         print(f"build-assets: error: {why}, so no object set was written to {cfg.out}", file=sys.stderr)
         return 1

@@ -123,7 +123,7 @@ def test_import_cli_exit_code_when_nothing_imported(tmp_path, capsys):
     assert build.main(["--source", str(tmp_path / "src"), "--out", str(tmp_path / "o"), "--cache",
                        str(tmp_path / "c"), "--workers", "1"]) == 1
     err = capsys.readouterr().err
-    assert "error: none of the 1 files in" in err and "no object set was written" in err
+    assert "error: none of the 1 of the files in" in err and "no object set was written" in err
     assert not (tmp_path / "o" / "objects.json").exists()
 
 
