@@ -38,7 +38,7 @@ def main() -> None:
     from pushgrasp.envs.workcell import WorkcellCache
     from pushgrasp.episodes.policies import make
     from pushgrasp.episodes.scene import Discard, check_on_table, guarded, observe
-    from pushgrasp.episodes.tasks import POKE_STILL, draw_episode, execute_push
+    from pushgrasp.episodes.tasks import POKE_STILL, draw_episode, execute_push, first_spot
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--task", default="push", choices=("push", "poke"))
@@ -49,13 +49,6 @@ def main() -> None:
     objects = load_objects(None).split("train")
     cells = WorkcellCache()
     policy = make(a.task, "random")
-
-    def first_poke(cell, obs, rng):  # as a poke episode picks its point
-        for xy in policy(obs, rng):
-            spot = poke_pose(cell, float(xy[0]), float(xy[1]), obs.height)
-            if spot is not None:
-                return xy, spot
-        raise Discard("no spot to poke")
 
     pairs, moved, unpokable = [], [], 0
     for i in tqdm(range(a.episodes), mininterval=10, file=sys.stderr):
@@ -75,7 +68,7 @@ def main() -> None:
                 else:
                     obs = observe(cell, rng, still=POKE_STILL)
                     if action is None:
-                        action, spot = first_poke(cell, obs, rng)
+                        action, spot = first_spot(cell, obs, rng, policy)  # as a poke episode picks it
                     else:
                         action = action + shift
                         spot = poke_pose(cell, float(action[0]), float(action[1]), obs.height)

@@ -23,7 +23,7 @@ import numpy as np
 
 from pushgrasp.dataset import schema as S
 from pushgrasp.dataset.reader import load_task
-from pushgrasp.envs.workcell import REST_SPEED, moving
+from pushgrasp.envs.workcell import moving
 from pushgrasp.evaluate.stats import difference_by_object, mcnemar, wilson
 
 IMAGE = {"grasp": S.PATCH, "push": S.IMAGE_BEGIN}
@@ -47,7 +47,7 @@ def pair(task: str, split: str, now_dir: Path, rest_dir: Path) -> dict:
     only = len(now[S.EPISODE_INDEX]) + len(rest[S.EPISODE_INDEX]) - 2 * len(both)
     now, rest = ({k: v[np.isin(d[S.EPISODE_INDEX], both)] for k, v in d.items()} for d in (now, rest))
     moved = moving(now[S.OBJECT_VELOCITY])
-    fast = np.linalg.norm(now[S.OBJECT_VELOCITY][:, :3].astype(float), axis=1) >= REST_SPEED
+    fast = moving(now[S.OBJECT_VELOCITY], spin=np.inf)  # by speed alone
     same = all(np.array_equal(now[k][~moved], rest[k][~moved]) for k in (IMAGE[task], S.OBJECT_POSE))
     steps = [json.loads((d / f"summary-{task}-{split}.json").read_text())["physics_steps_per_episode"]
              for d in (now_dir, rest_dir)]

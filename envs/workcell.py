@@ -247,8 +247,7 @@ class Workcell:
     def at_rest(self, speed: float = REST_SPEED, spin: float = REST_SPIN) -> bool:
         """Whether the object moves slower than ``speed`` m/s and turns slower than ``spin`` rad/s
         (``moving``'s test, on this object now)."""
-        v = self.object_velocity()
-        return bool(np.linalg.norm(v[:3]) < speed and np.linalg.norm(v[3:]) < spin)
+        return not moving(self.object_velocity(), speed, spin)
 
     def settle(self, limit: float, speed: float = REST_SPEED, spin: float = REST_SPIN, chunk: float = 0.02) -> float:
         """Let the object come to rest: run ``chunk`` s at a time, at most ``limit`` s, until

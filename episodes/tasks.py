@@ -131,12 +131,7 @@ def poke_episode(cell: Workcell, rng: np.random.Generator, policy=None, save_ima
         policy = make("poke", "random")
     obs = observe(cell, rng, still=POKE_STILL)  # a rolling object would slip from under the probe
     at_frame = _at_frame(cell)
-    for xy in policy(obs, rng):
-        spot = poke_pose(cell, float(xy[0]), float(xy[1]), obs.height)
-        if spot is not None:
-            break
-    else:
-        raise Discard("no spot to poke")
+    xy, spot = first_spot(cell, obs, rng, policy)
     outcome = guarded(poke, cell, float(xy[0]), float(xy[1]), spot)
     check_on_table(cell)
     row = _common(cell, at_frame) | {
@@ -153,6 +148,16 @@ def poke_episode(cell: Workcell, rng: np.random.Generator, policy=None, save_ima
     if save_images:
         row[S.FULL_IMAGE] = obs.rgb
     return row
+
+
+def first_spot(cell: Workcell, obs: Observation, rng: np.random.Generator, policy):
+    """(xy, probe pose) of the first point ``policy`` offers that can be poked (``poke_pose``);
+    Discard when none can."""
+    for xy in policy(obs, rng):
+        spot = poke_pose(cell, float(xy[0]), float(xy[1]), obs.height)
+        if spot is not None:
+            return xy, spot
+    raise Discard("no spot to poke")
 
 
 EPISODES = {"grasp": grasp_episode, "push": push_episode, "poke": poke_episode}
@@ -173,4 +178,4 @@ def draw_episode(base_seed: int, task: str, index: int, n_objects: int) -> tuple
 
 
 __all__ = ["EPISODES", "Discard", "Observation", "draw_episode", "episode_seed", "execute_grasp", "execute_push",
-           "grasp_episode", "poke_episode", "push_episode"]
+           "first_spot", "grasp_episode", "poke_episode", "push_episode"]
