@@ -80,6 +80,13 @@ class BuildConfig:
     """Parallel CoACD processes; 0 = one per core."""
     cache: str = str(DEFAULT_CACHE)
     """Folder of cached CoACD results."""
+    mass_spread: float = 0.0
+    """Widen the objects' masses: each object's mass (after the MIN_MASS floor) times 2**u, u
+    drawn uniformly in [-mass_spread, mass_spread], floored again; its inertia scales with
+    it. 0: every object's mass is its material's density times its volume."""
+    friction_spread: float = 0.0
+    """Widen the objects' sliding friction: each object's material friction times 2**u, u
+    uniform in [-friction_spread, friction_spread]. 0: the material class's own friction."""
     test_fraction: float = 0.2
     """Imported sets: share of objects held out as novel test objects (1.0: all of them, to
     evaluate on every imported object)."""
@@ -94,6 +101,10 @@ class BuildConfig:
         procedural.family_names(self.families)  # raises, naming the known families
         if self.workers < 0:
             raise ValueError(f"--workers must be >= 0 (0 = one per core), got {self.workers}")
+        for name in ("mass_spread", "friction_spread"):
+            if not 0.0 <= getattr(self, name) <= 3.0:
+                raise ValueError(f"--{name.replace('_', '-')} must be in [0, 3] (a factor of at most 8 either way), "
+                                 f"got {getattr(self, name)}")
         if not 0.0 <= self.test_fraction <= 1.0:
             raise ValueError(f"--test-fraction must be in [0, 1], got {self.test_fraction}")
 
@@ -201,6 +212,19 @@ def mass_properties(mesh: trimesh.Trimesh, parts: list[trimesh.Trimesh], density
     }
 
 
+def widen_physics(rng: np.random.Generator, cfg: BuildConfig, material: dict, props: dict) -> None:
+    """Scale one object's mass (and inertia) and its friction by the spreads of ``cfg``, in
+    place. Draws nothing where a spread is 0, so a default build's objects are unchanged."""
+    if cfg.mass_spread > 0:
+        mass = max(MIN_MASS, props["mass"] * 2.0 ** rng.uniform(-cfg.mass_spread, cfg.mass_spread))
+        k = mass / props["mass"]
+        props["mass"] = float(mass)
+        props["fullinertia"] = [float(i * k) for i in props["fullinertia"]]
+    if cfg.friction_spread > 0:
+        f = material["friction"] * 2.0 ** rng.uniform(-cfg.friction_spread, cfg.friction_spread)
+        material["friction"] = round(float(f), 3)
+
+
 def _build_one(job: dict) -> dict:
     """Make one object: mesh, decomposition, files, index entry. Runs in a worker."""
     cfg: BuildConfig = job["cfg"]
@@ -216,6 +240,8 @@ def _build_one(job: dict) -> dict:
         source = job["source"]  # relative to the source folder: no path of the machine that built it
     parts, cached = decompose(mesh, cfg.coacd, Path(cfg.cache))
     material = materials.draw_material(rng)
+    props = mass_properties(mesh, parts, material["density"])
+    widen_physics(rng, cfg, material, props)
     folder = Path(cfg.out) / "meshes" / job["object_id"]
     folder.mkdir(parents=True, exist_ok=True)
     mesh.export(folder / "visual.stl")
@@ -232,7 +258,7 @@ def _build_one(job: dict) -> dict:
         "visual": f"meshes/{job['object_id']}/visual.stl",
         "parts": [f"meshes/{job['object_id']}/{n}" for n in names],
         "material": material,
-        **mass_properties(mesh, parts, material["density"]),
+        **props,
         "content_hash": mesh_hash(mesh, cfg.coacd),
         "cached": cached,
         "path": job["path"],
@@ -269,6 +295,9 @@ def recorded_config(cfg: BuildConfig) -> dict:
         d.pop(k)
     if cfg.families == "classic" or cfg.source != "procedural":
         d.pop("families")  # as recorded before other families existed
+    for k in ("mass_spread", "friction_spread"):
+        if not d[k]:
+            d.pop(k)  # as recorded before the spreads existed
     if cfg.source != "procedural":
         d["source"] = Path(cfg.source).resolve().name
     return d

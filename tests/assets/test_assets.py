@@ -90,6 +90,40 @@ def test_an_extended_build_settles_and_records_its_families(tmp_path):
     assert "families" not in build.recorded_config(build.BuildConfig(source="procedural", out="x"))
 
 
+def test_spreads_change_mass_and_friction_only_and_within_their_bounds(tmp_path):
+    """The same seed with spreads draws the same shapes, parts, classes and colours; each mass
+    moves by at most 2**mass_spread (never below the floor), its inertia with it, each
+    friction by at most 2**friction_spread; the index records the spreads (a default build
+    none, as before they existed)."""
+    _, _ = _build(tmp_path / "a", source="procedural", n=4, seed=2)
+    cfg, _ = _build(tmp_path / "b", source="procedural", n=4, seed=2, mass_spread=1.5, friction_spread=0.5)
+    ia = json.loads((tmp_path / "a/out/objects.json").read_text())
+    ib = json.loads((tmp_path / "b/out/objects.json").read_text())
+    assert ib["config"]["mass_spread"] == 1.5 and ib["config"]["friction_spread"] == 0.5
+    assert "mass_spread" not in ia["config"] and "friction_spread" not in ia["config"]
+    moved = 0
+    for a, b in zip(ia["objects"], ib["objects"], strict=True):
+        assert a["content_hash"] == b["content_hash"] and a["parts"] == b["parts"] and a["com"] == b["com"]
+        assert {k: v for k, v in a["material"].items() if k != "friction"} == \
+            {k: v for k, v in b["material"].items() if k != "friction"}
+        k = b["mass"] / a["mass"]
+        assert 2**-1.5 - 1e-9 <= k <= 2**1.5 + 1e-9 and b["mass"] >= build.MIN_MASS
+        assert np.allclose(np.array(b["fullinertia"]), k * np.array(a["fullinertia"]), rtol=1e-9, atol=0)
+        f = b["material"]["friction"] / a["material"]["friction"]
+        assert 2**-0.5 - 0.01 <= f <= 2**0.5 + 0.01
+        moved += (abs(k - 1) > 1e-6) + (abs(f - 1) > 1e-3)
+    assert moved >= 4  # the draws happen (four objects, two draws each)
+    for obj in load_objects(cfg.out).objects:  # and the physics takes them
+        cell = Workcell(obj)
+        assert cell.model.body("object").mass[0] == pytest.approx(obj.mass)
+
+
+@pytest.mark.parametrize("flag", ["--mass-spread", "--friction-spread"])
+def test_a_spread_out_of_range_is_refused(tmp_path, capsys, flag):
+    assert build.main(["--source", "procedural", flag, "-1", "--out", str(tmp_path / "o")]) == 2
+    assert flag.lstrip("-") in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
 def test_an_unknown_family_is_refused_by_name(tmp_path, capsys):
     assert build.main(["--source", "procedural", "--families", "cup,teapot", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
