@@ -212,17 +212,19 @@ def mass_properties(mesh: trimesh.Trimesh, parts: list[trimesh.Trimesh], density
     }
 
 
-def widen_physics(rng: np.random.Generator, cfg: BuildConfig, material: dict, props: dict) -> None:
-    """Scale one object's mass (and inertia) and its friction by the spreads of ``cfg``, in
-    place. Draws nothing where a spread is 0, so a default build's objects are unchanged."""
-    if cfg.mass_spread > 0:
-        mass = max(MIN_MASS, props["mass"] * 2.0 ** rng.uniform(-cfg.mass_spread, cfg.mass_spread))
-        k = mass / props["mass"]
-        props["mass"] = float(mass)
-        props["fullinertia"] = [float(i * k) for i in props["fullinertia"]]
-    if cfg.friction_spread > 0:
-        f = material["friction"] * 2.0 ** rng.uniform(-cfg.friction_spread, cfg.friction_spread)
-        material["friction"] = round(float(f), 3)
+def widen_physics(rng: np.random.Generator, obj: dict, mass_spread: float, friction_spread: float) -> None:
+    """Scale one index entry's mass (and inertia) and its material's friction in place: mass
+    times 2**u, u uniform in [-mass_spread, mass_spread], floored at MIN_MASS; friction times
+    2**v, v uniform in [-friction_spread, friction_spread]. Draws nothing for a spread of 0,
+    so a default build's objects are unchanged."""
+    if mass_spread > 0:
+        mass = max(MIN_MASS, obj["mass"] * 2.0 ** rng.uniform(-mass_spread, mass_spread))
+        k = mass / obj["mass"]
+        obj["mass"] = float(mass)
+        obj["fullinertia"] = [float(i * k) for i in obj["fullinertia"]]
+    if friction_spread > 0:
+        f = obj["material"]["friction"] * 2.0 ** rng.uniform(-friction_spread, friction_spread)
+        obj["material"]["friction"] = round(float(f), 3)
 
 
 def _build_one(job: dict) -> dict:
@@ -240,8 +242,8 @@ def _build_one(job: dict) -> dict:
         source = job["source"]  # relative to the source folder: no path of the machine that built it
     parts, cached = decompose(mesh, cfg.coacd, Path(cfg.cache))
     material = materials.draw_material(rng)
-    props = mass_properties(mesh, parts, material["density"])
-    widen_physics(rng, cfg, material, props)
+    props = {"material": material, **mass_properties(mesh, parts, material["density"])}
+    widen_physics(rng, props, cfg.mass_spread, cfg.friction_spread)
     folder = Path(cfg.out) / "meshes" / job["object_id"]
     folder.mkdir(parents=True, exist_ok=True)
     mesh.export(folder / "visual.stl")
@@ -257,7 +259,6 @@ def _build_one(job: dict) -> dict:
         "extent": float(np.max(mesh.extents)),
         "visual": f"meshes/{job['object_id']}/visual.stl",
         "parts": [f"meshes/{job['object_id']}/{n}" for n in names],
-        "material": material,
         **props,
         "content_hash": mesh_hash(mesh, cfg.coacd),
         "cached": cached,

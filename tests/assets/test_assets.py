@@ -118,6 +118,45 @@ def test_spreads_change_mass_and_friction_only_and_within_their_bounds(tmp_path)
         assert cell.model.body("object").mass[0] == pytest.approx(obj.mass)
 
 
+def test_widen_copies_a_set_file_for_file_with_only_masses_and_friction_drawn(tmp_path, capsys):
+    from pushgrasp.assets import widen
+
+    src = SHIPPED.root
+    assert widen.main(["--set", str(src), "--out", str(tmp_path / "w"), "--mass-spread", "1.5",
+                       "--friction-spread", "0.5"]) == 0
+    assert "widened 100 objects" in capsys.readouterr().out
+    a = json.loads((src / "objects.json").read_text())
+    b = json.loads((tmp_path / "w/objects.json").read_text())
+    assert b["config"] == {**a["config"], "mass_spread": 1.5, "friction_spread": 0.5, "widen_seed": 0,
+                           "widened_from": src.name}
+    masses, frictions = [], []
+    for x, y in zip(a["objects"], b["objects"], strict=True):
+        keep = ("mass", "fullinertia", "material")
+        assert {k: v for k, v in x.items() if k not in keep} == {k: v for k, v in y.items() if k not in keep}
+        assert {k: v for k, v in x["material"].items() if k != "friction"} == \
+            {k: v for k, v in y["material"].items() if k != "friction"}
+        for f in x["parts"] + [x["visual"]]:
+            assert (src / f).read_bytes() == (tmp_path / "w" / f).read_bytes()
+        k = y["mass"] / x["mass"]
+        assert 2**-1.5 - 1e-9 <= k <= 2**1.5 + 1e-9 and y["mass"] >= build.MIN_MASS
+        assert np.allclose(y["fullinertia"], k * np.array(x["fullinertia"]), rtol=1e-9, atol=0)
+        masses.append(k)
+        frictions.append(y["material"]["friction"] / x["material"]["friction"])
+    assert max(masses) > 2 and min(masses) < 1 and 0.69 < min(frictions) < 0.8 and 1.3 < max(frictions) < 1.42
+    wide = load_objects(tmp_path / "w")
+    assert wide.index_hash != SHIPPED.index_hash  # another set to collect on, never resumed into the shipped one's data
+    again = tmp_path / "again"
+    assert widen.main(["--set", str(src), "--out", str(again), "--mass-spread", "1.5", "--friction-spread", "0.5"]) == 0
+    assert (again / "objects.json").read_bytes() == (tmp_path / "w/objects.json").read_bytes()
+    capsys.readouterr()
+    assert widen.main(["--set", str(src), "--out", str(tmp_path / "w"), "--mass-spread", "1"]) == 2
+    assert "not empty" in capsys.readouterr().err
+    assert widen.main(["--set", str(tmp_path / "w"), "--out", str(tmp_path / "w2"), "--mass-spread", "1"]) == 2
+    assert "drawn wider already" in capsys.readouterr().err and not (tmp_path / "w2").exists()
+    assert widen.main(["--set", str(tmp_path), "--out", str(tmp_path / "w3")]) == 2
+    assert "not an object set" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("flag", ["--mass-spread", "--friction-spread"])
 def test_a_spread_out_of_range_is_refused(tmp_path, capsys, flag):
     assert build.main(["--source", "procedural", flag, "-1", "--out", str(tmp_path / "o")]) == 2
