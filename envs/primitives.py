@@ -134,6 +134,11 @@ class GraspSchedule:
     while the object is still up, where the whole lift and hold would read "closed on
     nothing" once it has fallen back)."""
 
+    lifted: float | None = None
+    """End the lift, and skip the hold, at the control tick the object has risen this far (m)
+    with the pads apart (None: the whole lift and hold). At LIFT_SUCCESS or more the grasp is
+    then read "held" there, not after the rest of the lift and the hold."""
+
     def descent(self, cell: Workcell, bottom: float) -> tuple[float, float]:
         """(tcp height the descent starts at, its duration s) for a descent to ``bottom``."""
         if self.clearance is None:
@@ -224,10 +229,15 @@ def grasp(cell: Workcell, x: float, y: float, theta: float,
     def met() -> bool:  # nothing between the pads
         return cell.finger_opening() < CLOSED_FULLY
 
+    def ended() -> bool:  # the label is settled: the pads met (a drop ending) or the object is up
+        if schedule.drop and met():
+            return True
+        return schedule.lifted is not None and cell.object_pose()[2] - z0 >= schedule.lifted and not met()
+
     if schedule.early and met():
         outcome = _grasp_outcome(cell, z0)
     else:
-        until = met if schedule.drop else None
+        until = ended if schedule.drop or schedule.lifted is not None else None
         path = np.array([q, cell.solve_ik([x, y, LIFT_Z], theta, seed=q)])
         if not cell.follow(path, schedule.lift, on_tick=until):
             cell.run(schedule.hold, until=until)
