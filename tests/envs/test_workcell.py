@@ -107,6 +107,26 @@ def test_a_drop_ending_stops_the_lift_at_the_tick_the_fingers_meet_and_keeps_a_h
     assert n_empty_d == n_empty_l - (cell.ticks(long.lift) + cell.ticks(long.hold)) + cell.control_steps
 
 
+def test_a_lift_ending_stops_a_held_grasp_once_the_object_is_up_and_leaves_a_failed_one_alone(box):
+    cell = Workcell(box)
+    long = SCHEDULES["long"]
+    up = dataclasses.replace(long, lifted=0.05)
+    runs = {}
+    for name, schedule in (("long", long), ("up", up)):
+        cell.reset(np.random.default_rng(0), pose=(0.05, 0.05, 0.0))
+        n0 = cell.n_steps
+        held = grasp(cell, 0.05, 0.05, 0.0, schedule)
+        cell.reset(np.random.default_rng(0), pose=(0.15, -0.15, 0.0))
+        n1 = cell.n_steps
+        empty = grasp(cell, -0.05, 0.05, 0.3, schedule)
+        runs[name] = held, empty, n1 - n0, cell.n_steps - n1
+    (held_l, empty_l, n_held_l, n_empty_l), (held_u, empty_u, n_held_u, n_empty_u) = runs["long"], runs["up"]
+    assert held_l.reason == held_u.reason == "held"
+    assert 0.05 <= held_u.lift < held_l.lift  # read at the tick it passed 5 cm, not at the top
+    assert n_held_u <= n_held_l - cell.ticks(long.hold)  # the hold skipped, the lift cut short
+    assert empty_l.reason == empty_u.reason == "closed on nothing" and n_empty_u == n_empty_l  # nothing rose
+
+
 def test_a_hold_until_stops_at_the_first_tick_it_holds(empty):
     calls = []
     n0 = empty.n_steps
