@@ -87,19 +87,22 @@ def test_the_short_schedule_lifts_the_box_and_ends_an_empty_grasp_before_the_lif
     assert steps["short"][1] <= steps["long"][1] - lift_and_hold  # no lift when the fingers met
 
 
+def _held_and_empty(cell: Workcell, schedule):
+    """(a grasp that holds the box, one that closes on nothing, their physics steps) under ``schedule``."""
+    cell.reset(np.random.default_rng(0), pose=(0.05, 0.05, 0.0))
+    n0 = cell.n_steps
+    held = grasp(cell, 0.05, 0.05, 0.0, schedule)
+    cell.reset(np.random.default_rng(0), pose=(0.15, -0.15, 0.0))
+    n1 = cell.n_steps
+    empty = grasp(cell, -0.05, 0.05, 0.3, schedule)  # the long close: the fingers meet before the lift
+    return held, empty, n1 - n0, cell.n_steps - n1
+
+
 def test_a_drop_ending_stops_the_lift_at_the_tick_the_fingers_meet_and_keeps_a_held_grasp(box):
     cell = Workcell(box)
-    long, drop = SCHEDULES["long"], dataclasses.replace(SCHEDULES["long"], drop=True)
-    runs = {}
-    for name, schedule in (("long", long), ("drop", drop)):
-        cell.reset(np.random.default_rng(0), pose=(0.05, 0.05, 0.0))
-        n0 = cell.n_steps
-        held = grasp(cell, 0.05, 0.05, 0.0, schedule)
-        cell.reset(np.random.default_rng(0), pose=(0.15, -0.15, 0.0))
-        n1 = cell.n_steps
-        empty = grasp(cell, -0.05, 0.05, 0.3, schedule)  # the long close: the fingers meet before the lift
-        runs[name] = held, empty, n1 - n0, cell.n_steps - n1
-    (held_l, empty_l, n_held_l, n_empty_l), (held_d, empty_d, n_held_d, n_empty_d) = runs["long"], runs["drop"]
+    long = SCHEDULES["long"]
+    held_l, empty_l, n_held_l, n_empty_l = _held_and_empty(cell, long)
+    held_d, empty_d, n_held_d, n_empty_d = _held_and_empty(cell, dataclasses.replace(long, drop=True))
     assert held_l.reason == held_d.reason == "held" and held_d.lift == held_l.lift  # never met: the same grasp
     assert n_held_d == n_held_l
     assert empty_l.reason == empty_d.reason == "closed on nothing" and not empty_d.success
@@ -110,17 +113,8 @@ def test_a_drop_ending_stops_the_lift_at_the_tick_the_fingers_meet_and_keeps_a_h
 def test_a_lift_ending_stops_a_held_grasp_once_the_object_is_up_and_leaves_a_failed_one_alone(box):
     cell = Workcell(box)
     long = SCHEDULES["long"]
-    up = dataclasses.replace(long, lifted=0.05)
-    runs = {}
-    for name, schedule in (("long", long), ("up", up)):
-        cell.reset(np.random.default_rng(0), pose=(0.05, 0.05, 0.0))
-        n0 = cell.n_steps
-        held = grasp(cell, 0.05, 0.05, 0.0, schedule)
-        cell.reset(np.random.default_rng(0), pose=(0.15, -0.15, 0.0))
-        n1 = cell.n_steps
-        empty = grasp(cell, -0.05, 0.05, 0.3, schedule)
-        runs[name] = held, empty, n1 - n0, cell.n_steps - n1
-    (held_l, empty_l, n_held_l, n_empty_l), (held_u, empty_u, n_held_u, n_empty_u) = runs["long"], runs["up"]
+    held_l, empty_l, n_held_l, n_empty_l = _held_and_empty(cell, long)
+    held_u, empty_u, n_held_u, n_empty_u = _held_and_empty(cell, dataclasses.replace(long, lifted=0.05))
     assert held_l.reason == held_u.reason == "held"
     assert 0.05 <= held_u.lift < held_l.lift  # read at the tick it passed 5 cm, not at the top
     assert n_held_u <= n_held_l - cell.ticks(long.hold)  # the hold skipped, the lift cut short
