@@ -5,8 +5,8 @@ and convex parts, file for file, so only the physics differs.
 
 `build-assets --mass-spread/--friction-spread` draws them while it makes a set; this draws them
 for a set that exists. Built again on another CPU, a set would not come back bit for bit (the
-procedural shapes' last bits and CoACD's parts differ between CPUs), so a set's own files are
-what keeps a comparison of physics alone. Each object's draws come from its own stream of
+procedural meshes' vertex order and last bits, and so CoACD's parts, differ between CPUs), so
+a set's own files are what keeps a comparison of physics alone. Each object's draws come from its own stream of
 ``--seed``, in the index's order; the spreads mean what they mean for `build-assets`
 (``build.widen_physics``).
 """
