@@ -6,9 +6,9 @@ and convex parts, file for file, so only the physics differs.
 `build-assets --mass-spread/--friction-spread` draws them while it makes a set; this draws them
 for a set that exists. Built again on another CPU, a set would not come back bit for bit (the
 procedural meshes' vertex order and last bits, and so CoACD's parts, differ between CPUs), so
-a set's own files are what keeps a comparison of physics alone. Each object's draws come from its own stream of
-``--seed``, in the index's order; the spreads mean what they mean for `build-assets`
-(``build.widen_physics``).
+a set's own files are what keeps a comparison of physics alone. Each object's draws come from
+its own stream of ``--seed``, in the index's order; the spreads mean what they mean for
+`build-assets` (``build.widen_physics``).
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ def widen(source: str | Path, out: str | Path, mass_spread: float, friction_spre
         ``widened_from`` (the source folder's name) added.
 
     Raises:
-        ValueError: a spread outside [0, 3], ``source`` not an object set, or ``out`` already
-            holding one (nothing is written then).
+        ValueError: a spread outside [0, 3], ``source`` not an object set or one widened
+            already, or ``out`` not a new or empty folder (nothing is written then).
     """
     for name, spread in (("mass-spread", mass_spread), ("friction-spread", friction_spread)):
         if not 0.0 <= spread <= 3.0:
@@ -42,7 +42,7 @@ def widen(source: str | Path, out: str | Path, mass_spread: float, friction_spre
     source, out = Path(source).resolve(), Path(out).resolve()
     if not (source / build.INDEX_NAME).is_file():
         raise ValueError(f"--set {source} is not an object set (it has no {build.INDEX_NAME})")
-    if out.exists() and any(out.iterdir()):
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise ValueError(f"--out {out} is not empty; choose a new folder")
     index = json.loads((source / build.INDEX_NAME).read_text())
     if "mass_spread" in index["config"] or "friction_spread" in index["config"]:

@@ -95,7 +95,7 @@ def test_spreads_change_mass_and_friction_only_and_within_their_bounds(tmp_path)
     moves by at most 2**mass_spread (never below the floor), its inertia with it, each
     friction by at most 2**friction_spread; the index records the spreads (a default build
     none, as before they existed)."""
-    _, _ = _build(tmp_path / "a", source="procedural", n=4, seed=2)
+    _build(tmp_path / "a", source="procedural", n=4, seed=2)
     cfg, _ = _build(tmp_path / "b", source="procedural", n=4, seed=2, mass_spread=1.5, friction_spread=0.5)
     ia = json.loads((tmp_path / "a/out/objects.json").read_text())
     ib = json.loads((tmp_path / "b/out/objects.json").read_text())
