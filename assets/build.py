@@ -101,10 +101,8 @@ class BuildConfig:
         procedural.family_names(self.families)  # raises, naming the known families
         if self.workers < 0:
             raise ValueError(f"--workers must be >= 0 (0 = one per core), got {self.workers}")
-        for name in ("mass_spread", "friction_spread"):
-            if not 0.0 <= getattr(self, name) <= 3.0:
-                raise ValueError(f"--{name.replace('_', '-')} must be in [0, 3] (a factor of at most 8 either way), "
-                                 f"got {getattr(self, name)}")
+        check_spread("mass-spread", self.mass_spread)
+        check_spread("friction-spread", self.friction_spread)
         if not 0.0 <= self.test_fraction <= 1.0:
             raise ValueError(f"--test-fraction must be in [0, 1], got {self.test_fraction}")
 
@@ -210,6 +208,12 @@ def mass_properties(mesh: trimesh.Trimesh, parts: list[trimesh.Trimesh], density
         # MuJoCo's fullinertia order: Ixx Iyy Izz Ixy Ixz Iyz
         "fullinertia": [float(inertia[i, j]) for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))],
     }
+
+
+def check_spread(flag: str, spread: float) -> None:
+    """Raise ValueError unless ``spread`` (the option ``--flag``) is in [0, 3]."""
+    if not 0.0 <= spread <= 3.0:
+        raise ValueError(f"--{flag} must be in [0, 3] (a factor of at most 8 either way), got {spread}")
 
 
 def widen_physics(rng: np.random.Generator, obj: dict, mass_spread: float, friction_spread: float) -> None:

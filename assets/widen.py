@@ -36,9 +36,8 @@ def widen(source: str | Path, out: str | Path, mass_spread: float, friction_spre
         ValueError: a spread outside [0, 3], ``source`` not an object set or one widened
             already, or ``out`` not a new or empty folder (nothing is written then).
     """
-    for name, spread in (("mass-spread", mass_spread), ("friction-spread", friction_spread)):
-        if not 0.0 <= spread <= 3.0:
-            raise ValueError(f"--{name} must be in [0, 3] (a factor of at most 8 either way), got {spread}")
+    build.check_spread("mass-spread", mass_spread)
+    build.check_spread("friction-spread", friction_spread)
     source, out = Path(source).resolve(), Path(out).resolve()
     if not (source / build.INDEX_NAME).is_file():
         raise ValueError(f"--set {source} is not an object set (it has no {build.INDEX_NAME})")

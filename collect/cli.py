@@ -616,7 +616,7 @@ def main(argv: list[str] | None = None) -> int:
     if s["frames_moving"]:
         from pushgrasp.episodes.scene import moving_frames
 
-        print(f"collect: {moving_frames(s['frames_moving'], s['frames_counted'])}); --still S waits up to S s for "
+        print(f"collect: {moving_frames(s['frames_moving'], s['frames_counted'])}; --still S waits up to S s for "
               f"rest before the frame (other data: a new --out)")
     return 0
 

@@ -80,13 +80,14 @@ def observe(cell: Workcell, rng: np.random.Generator, still: float = 0.0, settle
     return look(cell)
 
 
-def moving_frames(moved: int, counted: int) -> str:
+def moving_frames(moved: int, counted: int, aside: str = "") -> str:
     """How many of ``counted`` frames were drawn while the object still moved, in words (the
-    count ``collect`` and ``evaluate-in-sim`` print)."""
+    count ``collect`` and ``evaluate-in-sim`` print); ``aside`` ends the parenthesis that
+    gives the speeds."""
     from pushgrasp.envs.workcell import REST_SPEED, REST_SPIN
 
     return (f"{moved} of {counted} frames ({moved / counted:.1%}) were drawn while the object still moved "
-            f"(at {REST_SPEED * 1000:g} mm/s or {REST_SPIN:g} rad/s or more")
+            f"(at {REST_SPEED * 1000:g} mm/s or {REST_SPIN:g} rad/s or more{aside})")
 
 
 def look(cell: Workcell) -> Observation:

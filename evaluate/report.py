@@ -137,7 +137,7 @@ def _moving_note(r: dict) -> list[str]:
     moved, seen = r.get("frames_moving", 0), r.get("frames_counted", 0)
     if not moved:
         return []
-    return [f"grasp  {moving_frames(moved, seen)}; --still S waits up to S s for rest first)"]
+    return [f"grasp  {moving_frames(moved, seen, '; --still S waits up to S s for rest first')}"]
 
 
 def format_table(results: dict) -> str:

@@ -90,6 +90,19 @@ def test_an_extended_build_settles_and_records_its_families(tmp_path):
     assert "families" not in build.recorded_config(build.BuildConfig(source="procedural", out="x"))
 
 
+def _widened_within(a: dict, b: dict, mass_spread: float, friction_spread: float) -> tuple[float, float]:
+    """Check that index entry ``b`` is ``a`` with only mass, inertia and friction moved, each
+    within its spread (the mass never below the floor); returns the mass and friction factors."""
+    assert {k: v for k, v in a["material"].items() if k != "friction"} == \
+        {k: v for k, v in b["material"].items() if k != "friction"}
+    k = b["mass"] / a["mass"]
+    assert 2**-mass_spread - 1e-9 <= k <= 2**mass_spread + 1e-9 and b["mass"] >= build.MIN_MASS
+    assert np.allclose(b["fullinertia"], k * np.array(a["fullinertia"]), rtol=1e-9, atol=0)
+    f = b["material"]["friction"] / a["material"]["friction"]
+    assert 2**-friction_spread - 0.01 <= f <= 2**friction_spread + 0.01  # frictions are rounded to 3 decimals
+    return k, f
+
+
 def test_spreads_change_mass_and_friction_only_and_within_their_bounds(tmp_path):
     """The same seed with spreads draws the same shapes, parts, classes and colours; each mass
     moves by at most 2**mass_spread (never below the floor), its inertia with it, each
@@ -104,13 +117,7 @@ def test_spreads_change_mass_and_friction_only_and_within_their_bounds(tmp_path)
     moved = 0
     for a, b in zip(ia["objects"], ib["objects"], strict=True):
         assert a["content_hash"] == b["content_hash"] and a["parts"] == b["parts"] and a["com"] == b["com"]
-        assert {k: v for k, v in a["material"].items() if k != "friction"} == \
-            {k: v for k, v in b["material"].items() if k != "friction"}
-        k = b["mass"] / a["mass"]
-        assert 2**-1.5 - 1e-9 <= k <= 2**1.5 + 1e-9 and b["mass"] >= build.MIN_MASS
-        assert np.allclose(np.array(b["fullinertia"]), k * np.array(a["fullinertia"]), rtol=1e-9, atol=0)
-        f = b["material"]["friction"] / a["material"]["friction"]
-        assert 2**-0.5 - 0.01 <= f <= 2**0.5 + 0.01
+        k, f = _widened_within(a, b, 1.5, 0.5)
         moved += (abs(k - 1) > 1e-6) + (abs(f - 1) > 1e-3)
     assert moved >= 4  # the draws happen (four objects, two draws each)
     for obj in load_objects(cfg.out).objects:  # and the physics takes them
@@ -133,15 +140,11 @@ def test_widen_copies_a_set_file_for_file_with_only_masses_and_friction_drawn(tm
     for x, y in zip(a["objects"], b["objects"], strict=True):
         keep = ("mass", "fullinertia", "material")
         assert {k: v for k, v in x.items() if k not in keep} == {k: v for k, v in y.items() if k not in keep}
-        assert {k: v for k, v in x["material"].items() if k != "friction"} == \
-            {k: v for k, v in y["material"].items() if k != "friction"}
         for f in x["parts"] + [x["visual"]]:
             assert (src / f).read_bytes() == (tmp_path / "w" / f).read_bytes()
-        k = y["mass"] / x["mass"]
-        assert 2**-1.5 - 1e-9 <= k <= 2**1.5 + 1e-9 and y["mass"] >= build.MIN_MASS
-        assert np.allclose(y["fullinertia"], k * np.array(x["fullinertia"]), rtol=1e-9, atol=0)
+        k, f = _widened_within(x, y, 1.5, 0.5)
         masses.append(k)
-        frictions.append(y["material"]["friction"] / x["material"]["friction"])
+        frictions.append(f)
     assert max(masses) > 2 and min(masses) < 1 and 0.69 < min(frictions) < 0.8 and 1.3 < max(frictions) < 1.42
     wide = load_objects(tmp_path / "w")
     assert wide.index_hash != SHIPPED.index_hash  # another set to collect on, never resumed into the shipped one's data
