@@ -66,14 +66,20 @@ def setup(use_cuda: bool) -> Ranks:
         return Ranks()
     ranks = Ranks(int(os.environ["RANK"]), world, int(os.environ.get("LOCAL_RANK", "0")))
     if not torch.distributed.is_initialized():
+        # Imported first, not later by the optimiser or DistributedDataParallel: in torch 2.13,
+        # once torch._dynamo is imported after the group is joined, destroy_process_group no
+        # longer ends the group's threads, which then run into the interpreter's shutdown,
+        # where a rank now and then aborted ("terminate called without an active exception").
+        from torch import _dynamo  # noqa: F401
+
         torch.distributed.init_process_group("nccl" if use_cuda else "gloo")
     return ranks
 
 
 def close(ranks: Ranks) -> None:
-    """Leave the process group once every rank is done with it: a rank that tore down its gloo
-    connections while another still ran its last work was once seen to abort ("terminate called
-    without an active exception"), so the ranks meet at a barrier first."""
+    """Leave the process group once every rank is done with it (they meet at a barrier first).
+    With nothing left holding the group (``setup``; the loss module deleted first), its threads
+    end here, before the interpreter shuts down."""
     if ranks.world > 1 and torch.distributed.is_initialized():
         torch.distributed.barrier()
         torch.distributed.destroy_process_group()

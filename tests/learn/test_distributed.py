@@ -5,6 +5,7 @@ import os
 import socket
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -47,14 +48,37 @@ def _gradients(ranks: distributed.Ranks, order: np.ndarray | None = None) -> dic
     return {k: p.grad.clone() for k, p in net.named_parameters()}
 
 
-def _rank(rank: int, world: int, port: int, out: str) -> None:
+def _threads() -> list[str]:
+    """The names of this process's threads that Python did not start (the C++ libraries' own)."""
+    import threading
+
+    python = {t.native_id for t in threading.enumerate()}
+    return sorted(Path(f"/proc/self/task/{t}/comm").read_text().strip()
+                  for t in os.listdir("/proc/self/task") if int(t) not in python)
+
+
+def _join(rank: int, world: int, port: int) -> None:
     os.environ.update(RANK=str(rank), WORLD_SIZE=str(world), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
     torch.set_num_threads(1)
+
+
+def _rank(rank: int, world: int, port: int, out: str) -> None:
+    _join(rank, world, port)
     ranks = distributed.setup(use_cuda=False)
     grads = _gradients(ranks)
     if ranks.main:
         torch.save(grads, out)
     distributed.close(ranks)
+
+
+def _training_rank(rank: int, world: int, port: int, data: str, out: str) -> None:
+    """train-mtl's run on this rank; the threads before it and after it returned, in OUT.RANK."""
+    from pushgrasp.learn.train import TrainConfig, run
+
+    _join(rank, world, port)
+    before = _threads()
+    run(TrainConfig(data=(data,), out=out, n_grasp=8, iters=2, batch=8, eval_every=2, threads=1))
+    Path(f"{out}.{rank}").write_text(json.dumps([before, _threads()]))
 
 
 def _free_port() -> int:
@@ -108,6 +132,18 @@ def test_torchrun_trains_and_rank_0_writes_a_checkpoint_one_process_loads(data, 
     assert net.tasks == ("grasp",)
     assert json.loads((out / "metrics.json").read_text())["iterations"] == 4
     assert len((out / "metrics.csv").read_text().splitlines()) == 3  # header, iterations 2 and 4
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads a process's threads from Linux's /proc")
+def test_a_rank_ends_the_process_groups_threads_before_it_exits(data, tmp_path):
+    """After train-mtl's run a rank runs no thread beside Python's that it did not run before:
+    none of the process group's (gloo's, the store's) may be left for the interpreter's shutdown, where one made a
+    rank abort now and then ("terminate called without an active exception")."""
+    out = tmp_path / "run"
+    torch.multiprocessing.spawn(_training_rank, args=(2, _free_port(), str(data), str(out)), nprocs=2)
+    for rank in (0, 1):
+        before, after = json.loads(Path(f"{out}.{rank}").read_text())
+        assert after == before, (rank, before, after)
 
 
 def test_a_batch_that_does_not_split_is_refused(data, tmp_path, monkeypatch):
