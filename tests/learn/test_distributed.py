@@ -72,13 +72,22 @@ def _rank(rank: int, world: int, port: int, out: str) -> None:
 
 
 def _training_rank(rank: int, world: int, port: int, data: str, out: str) -> None:
-    """train-mtl's run on this rank; the threads before it and after it returned, in OUT.RANK."""
+    """train-mtl's run on this rank; in OUT.RANK the threads before it, once it joined the
+    process group, and after it returned."""
     from pushgrasp.learn.train import TrainConfig, run
 
     _join(rank, world, port)
-    before = _threads()
+    before, joined = _threads(), []
+    join = distributed.setup
+
+    def setup(use_cuda: bool) -> distributed.Ranks:
+        ranks = join(use_cuda)
+        joined.extend(_threads())
+        return ranks
+
+    distributed.setup = setup
     run(TrainConfig(data=(data,), out=out, n_grasp=8, iters=2, batch=8, eval_every=2, threads=1))
-    Path(f"{out}.{rank}").write_text(json.dumps([before, _threads()]))
+    Path(f"{out}.{rank}").write_text(json.dumps([before, joined, _threads()]))
 
 
 def _free_port() -> int:
@@ -137,12 +146,14 @@ def test_torchrun_trains_and_rank_0_writes_a_checkpoint_one_process_loads(data, 
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads a process's threads from Linux's /proc")
 def test_a_rank_ends_the_process_groups_threads_before_it_exits(data, tmp_path):
     """After train-mtl's run a rank runs no thread beside Python's that it did not run before:
-    none of the process group's (gloo's, the store's) may be left for the interpreter's shutdown, where one made a
-    rank abort now and then ("terminate called without an active exception")."""
+    none of the process group's (gloo's, the store's) may be left for the interpreter's
+    shutdown, where one made a rank abort now and then ("terminate called without an active
+    exception")."""
     out = tmp_path / "run"
     torch.multiprocessing.spawn(_training_rank, args=(2, _free_port(), str(data), str(out)), nprocs=2)
     for rank in (0, 1):
-        before, after = json.loads(Path(f"{out}.{rank}").read_text())
+        before, joined, after = json.loads(Path(f"{out}.{rank}").read_text())
+        assert len(joined) > len(before), (rank, before, joined)  # the group's threads can be seen
         assert after == before, (rank, before, after)
 
 
