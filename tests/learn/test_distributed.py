@@ -5,6 +5,7 @@ import os
 import socket
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -50,8 +51,6 @@ def _gradients(ranks: distributed.Ranks, order: np.ndarray | None = None) -> dic
 
 def _threads() -> list[str]:
     """The names of this process's threads that Python did not start (the C++ libraries' own)."""
-    import threading
-
     python = {t.native_id for t in threading.enumerate()}
     return sorted(Path(f"/proc/self/task/{t}/comm").read_text().strip()
                   for t in os.listdir("/proc/self/task") if int(t) not in python)
