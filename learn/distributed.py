@@ -85,6 +85,14 @@ def close(ranks: Ranks) -> None:
         torch.distributed.destroy_process_group()
 
 
+def leave() -> None:
+    """Leave the process group, if this process joined one, without waiting for the other
+    ranks: for a rank that stops on an error, so that the group's threads end before the
+    interpreter shuts down (``close``) whatever the other ranks do."""
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        torch.distributed.destroy_process_group()
+
+
 class GlobalBatchNorm(nn.modules.batchnorm._BatchNorm):
     """BatchNorm over the union of every rank's batch: per-channel sums and sums of squares
     summed over the ranks by a differentiable all-reduce. Same parameters and buffers as

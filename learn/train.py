@@ -871,6 +871,15 @@ def run(cfg: TrainConfig) -> dict:
     return final
 
 
+def _error(message: str) -> None:
+    """Print train-mtl's error in one write, saying which rank when torchrun started several
+    (each rank reports its own; they may fail alike or not)."""
+    world = os.environ.get("WORLD_SIZE", "1")
+    who = f" (rank {os.environ.get('RANK', '?')} of {world})" if world != "1" else ""
+    sys.stderr.write(f"train-mtl: error{who}: {message}\n")
+    sys.stderr.flush()
+
+
 def main(argv: list[str] | None = None) -> int:
     headless()  # before mujoco loads
     p = parser(TrainConfig, prog="train-mtl", description=__doc__.split("\n\n")[0])
@@ -878,17 +887,24 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     from pushgrasp.dataset.reader import DatasetError
 
+    m = None
     try:
         cfg = build(TrainConfig, a)
         m = run(cfg)
-        if not m:  # a rank of a torchrun other than 0: rank 0 reports
-            return 0
     except (ValueError, FileNotFoundError, DatasetError, TrainingDiverged) as err:
-        print(f"train-mtl: error: {err}", file=sys.stderr)
-        return 2
+        _error(str(err))
     except OSError as err:  # a full disk, a folder that vanished
-        print(f"train-mtl: error: {err.strerror or err}: {err.filename or a.out}", file=sys.stderr)
+        _error(f"{err.strerror or err}: {err.filename or a.out}")
+    if m is None:
+        # Here, not in the except clauses: the error's traceback, gone by now, held the frames
+        # that hold the process group (a torchrun's), whose threads must end before the exit.
+        if "torch" in sys.modules:  # else no group was joined, and none is loaded to leave
+            from pushgrasp.learn import distributed
+
+            distributed.leave()
         return 2
+    if not m:  # a rank of a torchrun other than 0: rank 0 reports
+        return 0
     shown = {k: round(v, 4) for k, v in m.items()
              if k in ("grasp_error", "push_mse", "push_mse_ceiling", "push_mse_mean", "poke_mse", "poke_mse_ceiling",
                       "poke_mse_mean")}

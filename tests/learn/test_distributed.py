@@ -70,10 +70,10 @@ def _rank(rank: int, world: int, port: int, out: str) -> None:
     distributed.close(ranks)
 
 
-def _training_rank(rank: int, world: int, port: int, data: str, out: str) -> None:
-    """train-mtl's run on this rank; in OUT.RANK the threads before it, once it joined the
-    process group, and after it returned."""
-    from pushgrasp.learn.train import TrainConfig, run
+def _training_rank(rank: int, world: int, port: int, data: str, out: str, n_grasp: int) -> None:
+    """train-mtl on this rank; in OUT.RANK its exit status and the threads before it, once it
+    joined the process group, and after it returned."""
+    from pushgrasp.learn.train import main
 
     _join(rank, world, port)
     before, joined = _threads(), []
@@ -85,8 +85,9 @@ def _training_rank(rank: int, world: int, port: int, data: str, out: str) -> Non
         return ranks
 
     distributed.setup = setup
-    run(TrainConfig(data=(data,), out=out, n_grasp=8, iters=2, batch=8, eval_every=2, threads=1))
-    Path(f"{out}.{rank}").write_text(json.dumps([before, joined, _threads()]))
+    rc = main(["--data", data, "--out", out, "--n-grasp", str(n_grasp), "--iters", "2", "--batch", "8",
+               "--eval-every", "2", "--threads", "1"])
+    Path(f"{out}.{rank}").write_text(json.dumps([rc, before, joined, _threads()]))
 
 
 def _free_port() -> int:
@@ -143,15 +144,18 @@ def test_torchrun_trains_and_rank_0_writes_a_checkpoint_one_process_loads(data, 
 
 
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads a process's threads from Linux's /proc")
-def test_a_rank_ends_the_process_groups_threads_before_it_exits(data, tmp_path):
-    """After train-mtl's run a rank runs no thread beside Python's that it did not run before:
-    none of the process group's (gloo's, the store's) may be left for the interpreter's
-    shutdown, where one made a rank abort now and then ("terminate called without an active
-    exception")."""
+@pytest.mark.parametrize("n_grasp, status", [(8, 0), (10**6, 2)], ids=["trained", "refused"])
+def test_a_rank_ends_the_process_groups_threads_before_it_exits(data, tmp_path, n_grasp, status):
+    """After train-mtl, trained or stopped by an error once it joined the group (more grasps
+    asked for than the data hold), a rank runs no thread beside Python's that it did not run
+    before: none of the process group's (gloo's, the store's) may be left for the
+    interpreter's shutdown, where one made a rank abort now and then ("terminate called
+    without an active exception")."""
     out = tmp_path / "run"
-    torch.multiprocessing.spawn(_training_rank, args=(2, _free_port(), str(data), str(out)), nprocs=2)
+    torch.multiprocessing.spawn(_training_rank, args=(2, _free_port(), str(data), str(out), n_grasp), nprocs=2)
     for rank in (0, 1):
-        before, joined, after = json.loads(Path(f"{out}.{rank}").read_text())
+        rc, before, joined, after = json.loads(Path(f"{out}.{rank}").read_text())
+        assert rc == status, rank
         assert len(joined) > len(before), (rank, before, joined)  # the group's threads can be seen
         assert after == before, (rank, before, after)
 
