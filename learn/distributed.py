@@ -86,9 +86,9 @@ def close(ranks: Ranks) -> None:
 
 
 def leave() -> None:
-    """Leave the process group, if this process joined one, without waiting for the other
-    ranks: for a rank that stops on an error, so that the group's threads end before the
-    interpreter shuts down (``close``) whatever the other ranks do."""
+    """Leave the process group, if this process joined one, without the barrier ``close``
+    waits at: for a rank that stops on an error, so that the group's threads end before the
+    interpreter shuts down, whatever the other ranks are doing."""
     if torch.distributed.is_available() and torch.distributed.is_initialized():
         torch.distributed.destroy_process_group()
 
