@@ -166,3 +166,15 @@ def test_a_batch_that_does_not_split_is_refused(data, tmp_path, monkeypatch):
     monkeypatch.setattr(distributed, "setup", lambda use_cuda: distributed.Ranks(0, 3, 0))
     with pytest.raises(ValueError, match="--batch 8 does not split into 3 equal shares"):
         run(TrainConfig(data=(str(data),), out=str(tmp_path), n_grasp=4, batch=8, iters=1))
+
+
+def test_an_error_names_the_rank_only_under_torchrun(monkeypatch, capsys):
+    from pushgrasp.learn import train
+
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    monkeypatch.setenv("RANK", "1")
+    train._error("no data")
+    assert capsys.readouterr().err == "train-mtl: error (rank 1 of 2): no data\n"
+    monkeypatch.delenv("WORLD_SIZE")
+    train._error("no data")
+    assert capsys.readouterr().err == "train-mtl: error: no data\n"
