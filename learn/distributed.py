@@ -46,10 +46,6 @@ class Ranks:
         torch.distributed.all_reduce(value)
         return value / self.world
 
-    def barrier(self) -> None:
-        if self.world > 1:
-            torch.distributed.barrier()
-
     def broadcast(self, obj):
         """Rank 0's ``obj`` on every rank."""
         if self.world == 1:
@@ -82,7 +78,7 @@ def close(ranks: Ranks) -> None:
     end here, before the interpreter shuts down."""
     if ranks.world > 1 and torch.distributed.is_initialized():
         torch.distributed.barrier()
-        torch.distributed.destroy_process_group()
+        leave()
 
 
 def leave() -> None:

@@ -852,7 +852,6 @@ def run(cfg: TrainConfig) -> dict:
         if log:
             log.close()
     del loss_of  # across ranks it holds the process group, which close must end
-    ranks.barrier()
     distributed.close(ranks)
     if not ranks.main:
         return {}
