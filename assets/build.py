@@ -90,6 +90,10 @@ class BuildConfig:
     test_fraction: float = 0.2
     """Imported sets: share of objects held out as novel test objects (1.0: all of them, to
     evaluate on every imported object)."""
+    stable_pose: bool = False
+    """Imported sets: turn each mesh onto its most probable stable resting pose on a flat table
+    (trimesh's quasi-static estimate over the faces of its convex hull) before it is scaled and
+    decomposed. Off: the file's own orientation, in which a mesh may topple when dropped."""
     coacd: CoacdParams = CoacdParams()
     """CoACD settings (--coacd-threshold, --coacd-max-convex-hull, ...)."""
 
@@ -103,6 +107,8 @@ class BuildConfig:
             raise ValueError(f"--workers must be >= 0 (0 = one per core), got {self.workers}")
         check_spread("mass-spread", self.mass_spread)
         check_spread("friction-spread", self.friction_spread)
+        if self.stable_pose and self.source == "procedural":
+            raise ValueError("--stable-pose is for imported meshes (--source a folder), not procedural objects")
         if not 0.0 <= self.test_fraction <= 1.0:
             raise ValueError(f"--test-fraction must be in [0, 1], got {self.test_fraction}")
 
@@ -149,8 +155,9 @@ def decompose(mesh: trimesh.Trimesh, params: CoacdParams, cache: Path) -> tuple[
 RESCALE_REPORTED = 10.0  # a file scaled by more than this factor (either way) is named in the summary
 
 
-def load_source_mesh(path: Path) -> tuple[trimesh.Trimesh, float]:
-    """Read, check, repair and rescale a user's mesh file.
+def load_source_mesh(path: Path, stable_pose: bool = False) -> tuple[trimesh.Trimesh, float]:
+    """Read, check, repair and rescale a user's mesh file (``stable_pose``: after turning it
+    onto the resting pose ``rest_pose`` finds).
 
     Returns:
         The mesh in metres, resting on z = 0, and the scale factor applied.
@@ -179,9 +186,27 @@ def load_source_mesh(path: Path) -> tuple[trimesh.Trimesh, float]:
         raise MeshRejected(f"absurd size: widest extent {extent:g} (units unknown)")
     if mesh.convex_hull.volume < 1e-3 * extent**3:
         raise MeshRejected("zero volume: the mesh is flat or degenerate")
+    if stable_pose:
+        mesh = rest_pose(mesh)
+        extent = float(np.max(mesh.extents))
     target = float(np.clip(extent, procedural.MIN_EXTENT, procedural.MAX_EXTENT))
     mesh, scale = procedural.normalise(mesh, target)
     return mesh, scale
+
+
+def rest_pose(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """The mesh turned onto its most probable stable pose on a plane z = 0 (a face of its convex
+    hull under its centre of mass; trimesh's ``compute_stable_poses``, deterministic).
+
+    The centre of mass is the solid's where the mesh is watertight, else its convex hull's (an
+    approximation: ``mass_properties`` later uses the union of the convex parts for such a mesh).
+    """
+    solid = mesh.is_watertight and mesh.volume > 0
+    com = mesh.center_mass if solid else mesh.convex_hull.center_mass
+    transforms, _ = mesh.compute_stable_poses(center_mass=com)  # most probable first
+    posed = mesh.copy()
+    posed.apply_transform(transforms[0])
+    return posed
 
 
 def mass_properties(mesh: trimesh.Trimesh, parts: list[trimesh.Trimesh], density: float) -> dict:
@@ -240,7 +265,7 @@ def _build_one(job: dict) -> dict:
         source, scale = f"procedural:{info['family']}", 1.0
     else:
         try:
-            mesh, scale = load_source_mesh(Path(job["path"]))
+            mesh, scale = load_source_mesh(Path(job["path"]), cfg.stable_pose)
         except MeshRejected as err:
             return {"skipped": job["path"], "reason": str(err)}
         source = job["source"]  # relative to the source folder: no path of the machine that built it
@@ -300,9 +325,9 @@ def recorded_config(cfg: BuildConfig) -> dict:
         d.pop(k)
     if cfg.families == "classic" or cfg.source != "procedural":
         d.pop("families")  # as recorded before other families existed
-    for k in ("mass_spread", "friction_spread"):
+    for k in ("mass_spread", "friction_spread", "stable_pose"):
         if not d[k]:
-            d.pop(k)  # as recorded before the spreads existed
+            d.pop(k)  # as recorded before the option existed
     if cfg.source != "procedural":
         d["source"] = Path(cfg.source).resolve().name
     return d
