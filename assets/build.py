@@ -194,6 +194,22 @@ def load_source_mesh(path: Path, stable_pose: bool = False) -> tuple[trimesh.Tri
     return mesh, scale
 
 
+def off_support(mesh: trimesh.Trimesh, com: np.ndarray, within: float = 0.001) -> bool:
+    """Whether the plumb line of the centre of mass ``com`` misses the polygon of the mesh's
+    vertices within ``within`` m of its lowest: a mesh lying so topples when set down."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    z = mesh.vertices[:, 2]
+    low = mesh.vertices[z < z.min() + within][:, :2]
+    if len(low) < 3:
+        return True
+    try:
+        edges = ConvexHull(low).equations  # rows (a, b, c): a x + b y + c <= 0 inside
+    except QhullError:  # the lowest vertices on one line
+        return True
+    return bool((edges[:, :2] @ np.asarray(com)[:2] + edges[:, 2]).max() > 0)
+
+
 def rest_pose(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     """The mesh turned onto its most probable stable pose on a plane z = 0 (a face of its convex
     hull under its centre of mass; trimesh's ``compute_stable_poses``, deterministic).
@@ -292,6 +308,7 @@ def _build_one(job: dict) -> dict:
         "content_hash": mesh_hash(mesh, cfg.coacd),
         "cached": cached,
         "path": job["path"],
+        "off_support": job["path"] is not None and off_support(mesh, np.asarray(props["com"])),
     }
 
 
@@ -367,7 +384,7 @@ def run(cfg: BuildConfig) -> dict:
             (skipped if "skipped" in result else results).append(result)
     for s in skipped:
         log.warning("skipped %s: %s", s["skipped"], s["reason"])
-    objects = [{k: v for k, v in r.items() if k not in ("cached", "path")} for r in results]
+    objects = [{k: v for k, v in r.items() if k not in ("cached", "path", "off_support")} for r in results]
     rescaled = [{"file": r["path"], "scale": r["scale"]} for r in results
                 if r["path"] and not 1 / RESCALE_REPORTED <= r["scale"] <= RESCALE_REPORTED]
     if objects:  # a build that made nothing leaves an existing index as it was
@@ -380,6 +397,7 @@ def run(cfg: BuildConfig) -> dict:
         "train": sum(r["split"] == "train" for r in results),
         "test": sum(r["split"] == "test" for r in results),
         "rescaled": rescaled,
+        "off_support": [r["path"] for r in results if r["off_support"]],
         "seconds": time.perf_counter() - start,
     }
 
@@ -402,6 +420,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  skipped {s['skipped']}: {s['reason']}")
     for r in summary["rescaled"]:
         print(f"  rescaled {r['file']} by {r['scale']:.3g} to fit 3-12 cm (units unknown: check it is the object you meant)")
+    if summary["off_support"]:
+        n = len(summary["off_support"])
+        print(f"  {n} of {summary['imported']} meshes lie off their support as their files give them and topple when "
+              f"dropped, so frames are drawn while they fall" + ("; --stable-pose turns each onto a face it rests on"
+                                                                 if not cfg.stable_pose else ""))
     if not summary["imported"]:
         source = "the procedural draws" if cfg.source == "procedural" else f"the files in {cfg.source}"
         why = (f"none of the {len(summary['skipped'])} of {source} made an object (reasons above)"

@@ -24,20 +24,6 @@ LATE = 0.7  # s after the drop: the 0.2 s settle and the 0.5 s `--still` wait
 SOLVERS = ("as built", "elliptic cones", "1 ms step", "200 iterations", "10 no-slip iterations")
 
 
-def off_support(visual, com: np.ndarray) -> bool:
-    """Whether the centre of mass's plumb line falls outside the polygon of the lowest vertices."""
-    from scipy.spatial import ConvexHull
-
-    low = visual.vertices[visual.vertices[:, 2] < visual.vertices[:, 2].min() + 0.001][:, :2]
-    if len(low) < 3:
-        return True
-    try:
-        eq = ConvexHull(low).equations
-    except Exception:  # the lowest vertices on one line
-        return True
-    return bool((eq[:, :2] @ com[:2] + eq[:, 2]).max() > 0)
-
-
 def solver(cell, name: str) -> None:
     import mujoco
 
@@ -82,6 +68,7 @@ def main(argv: list[str] | None = None) -> None:
     headless()
     import trimesh
 
+    from pushgrasp.assets.build import off_support
     from pushgrasp.assets.index import load_objects
     from pushgrasp.envs.workcell import Workcell
 

@@ -3,7 +3,6 @@ import json
 import numpy as np
 import pytest
 import trimesh
-from scipy.spatial import ConvexHull
 
 from pushgrasp.assets import build, materials, procedural
 from pushgrasp.assets.index import load_objects
@@ -282,35 +281,39 @@ def test_out_of_family_members_are_read_from_their_wheels_and_scaled(tmp_path, m
 
 
 
-def _support_margin(mesh: trimesh.Trimesh, com: np.ndarray) -> float:
-    """Signed distance (m) of the centre of mass's plumb line inside the polygon of the vertices
-    touching z = 0 (negative outside: the mesh topples)."""
-    low = mesh.vertices[mesh.vertices[:, 2] < mesh.vertices[:, 2].min() + 1e-6][:, :2]
-    if len(low) < 3:
-        return -np.inf
-    eq = ConvexHull(low).equations  # rows (a, b, c): a x + b y + c <= 0 inside
-    return float(-(eq[:, :2] @ com[:2] + eq[:, 2]).max())
+
+def _turn_on_drop(obj) -> tuple[float, bool]:
+    """Degrees the object turns in the 1 s after it is set down, and whether it is at rest then."""
+    cell = Workcell(obj)
+    cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.0), settle=0.0)
+    q = cell.data.qpos[cell.object_qpos + 3:cell.object_qpos + 7].copy()
+    cell.run(1.0)
+    q1 = cell.data.qpos[cell.object_qpos + 3:cell.object_qpos + 7]
+    return float(2 * np.degrees(np.arccos(min(1.0, abs(float(q @ q1)))))), cell.at_rest()
 
 
 def test_stable_pose_turns_a_toppling_import_onto_a_face(tmp_path, capsys):
-    """A box tilted 30 degrees in its file rests on an edge, its centre of mass beside it: as given
-    it topples; with --stable-pose it comes in lying on its largest face, and the drop leaves it
-    where it lands. Procedural builds refuse the flag."""
+    """A box tilted 30 degrees in its file rests on an edge, its centre of mass beside it: imported
+    as given it is named as lying off its support and topples when dropped; with --stable-pose it
+    comes in lying on its largest face and stays as it is set down. Procedural builds refuse the
+    flag."""
     src = tmp_path / "src"
     src.mkdir()
     box = trimesh.creation.box(extents=(0.10, 0.06, 0.03))
     box.apply_transform(trimesh.transformations.rotation_matrix(np.radians(30), [1, 0, 0]))
     box.export(src / "tilted.stl")
-    given, _ = build.load_source_mesh(src / "tilted.stl")
     posed, _ = build.load_source_mesh(src / "tilted.stl", stable_pose=True)
-    assert _support_margin(given, given.center_mass) < 0
-    assert _support_margin(posed, posed.center_mass) > 0.01
     assert posed.extents[2] == pytest.approx(0.03, rel=1e-3)  # lying on its 10 x 6 cm face (10 cm: not rescaled)
+    assert build.main(["--source", str(src), "--out", str(tmp_path / "given"), "--cache", str(tmp_path / "cache"),
+                       "--workers", "1"]) == 0
+    printed = capsys.readouterr().out
+    assert "1 of 1 meshes lie off their support" in printed and "--stable-pose turns each" in printed
+    turn, _ = _turn_on_drop(load_objects(tmp_path / "given").objects[0])
+    assert turn == pytest.approx(30, abs=3)  # it falls onto a face
     cfg, summary = _build(tmp_path, source=str(src), stable_pose=True, test_fraction=1.0)
-    assert summary["imported"] == 1
+    assert summary["imported"] == 1 and summary["off_support"] == []
     assert json.loads((tmp_path / "out/objects.json").read_text())["config"]["stable_pose"] is True
-    cell = Workcell(load_objects(cfg.out).objects[0])
-    cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.0), settle=0.2)
-    assert cell.at_rest()
+    turn, at_rest = _turn_on_drop(load_objects(cfg.out).objects[0])
+    assert turn < 1 and at_rest
     assert build.main(["--source", "procedural", "--n", "1", "--out", str(tmp_path / "p"), "--stable-pose"]) == 2
     assert "--stable-pose is for imported meshes" in capsys.readouterr().err
