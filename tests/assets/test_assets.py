@@ -280,6 +280,16 @@ def test_out_of_family_members_are_read_from_their_wheels_and_scaled(tmp_path, m
     np.testing.assert_allclose(sorted(trimesh.load(written[1]).extents), [2.0, 4.0, 6.0], rtol=1e-6)
 
 
+def test_out_of_family_builder_passes_stable_pose_to_build_assets(tmp_path, monkeypatch):
+    from pushgrasp.assets import third_party as T
+
+    monkeypatch.setattr(T, "fetch", lambda wheels: {})
+    monkeypatch.setattr(T, "extract", lambda wheels, folder, members: [])
+    calls = []
+    monkeypatch.setattr(build, "main", lambda argv: calls.append(argv) or 0)
+    for extra in ([], ["--stable-pose"]):
+        assert T.main(["--out", str(tmp_path / "o"), "--cache", str(tmp_path / "c"), *extra]) == 0
+    assert ["--stable-pose" in argv for argv in calls] == [False, True]
 
 
 def _turn_on_drop(obj) -> tuple[float, bool]:
