@@ -1,7 +1,7 @@
 """How objects move after the drop that precedes a grasp episode's frame: toppling or rocking.
 
     $ .venv/bin/python benchmarks/rest_motion.py --objects out_of_family_val
-    $ .venv/bin/python benchmarks/rest_motion.py --objects out_of_family_val --ids 502 510 --solver
+    $ .venv/bin/python benchmarks/rest_motion.py --objects out_of_family_val --ids random_502 random_510 --solver
 
 Every object of the set is dropped ``--drops`` times (seeds 0, 1, ...) as an episode drops it
 and left 0.7 s with the arm still; prints how many objects rest as built with their
