@@ -46,16 +46,18 @@ def moving_late(cell, seed: int) -> bool:
 
 def closer_look(cell) -> str:
     """The first drop, from the frame (0.2 s) to 0.7 s."""
-    a = cell.object_qpos
+    from pushgrasp.envs.workcell import rotation_degrees
+
     cell.reset(np.random.default_rng(0), settle=0.2)
-    q0, p0 = cell.data.qpos[a + 3:a + 7].copy(), cell.data.qpos[a:a + 2].copy()
+    before = cell.object_pose()
     spins = []
     for _ in range(25):
         cell.run(0.02)
         spins.append(cell.object_velocity()[3:])
-    q1, p1 = cell.data.qpos[a + 3:a + 7].copy(), cell.data.qpos[a:a + 2].copy()
+    after = cell.object_pose()
+    p0, p1 = before[:2], after[:2]
     spins = np.array(spins)
-    turn = 2 * np.degrees(np.arccos(min(1.0, abs(float(q0 @ q1)))))
+    turn = float(rotation_degrees(before[3:], after[3:]))
     main = spins[:, np.argmax(np.abs(spins).mean(axis=0))]
     flips = int((np.diff(np.sign(main)) != 0).sum())
     return (f"turns {turn:.1f} deg, shifts {1000 * np.linalg.norm(p1 - p0):.2f} mm, "

@@ -86,15 +86,10 @@ def throughput(a: argparse.Namespace) -> None:
                 print(f"| {render} | {n} | {med[0]:.1f} | {med[1]:.0%} | {med[2]:.0%} | {med[3]:.0%} | {med[4]:.0%} |")
 
 
-def _rotation_deg(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
-    """Angle of the rotation from each pose's quaternion (w, x, y, z) to the other's, degrees."""
-    dot = np.clip(np.abs((q0 * q1).sum(axis=1)), 0.0, 1.0)
-    return np.degrees(2 * np.arccos(dot))
-
-
 def _labels(task: str, d: dict) -> tuple[dict, dict]:
     """A task's labels as (yes/no labels, numeric labels), each a name -> per-episode array."""
     from pushgrasp.dataset import schema as S
+    from pushgrasp.envs.workcell import rotation_degrees
 
     if task == "grasp":
         return {"success": d[S.SUCCESS]}, {"grasp x (m)": d[S.GRASP_XY][:, 0], "grasp y (m)": d[S.GRASP_XY][:, 1]}
@@ -104,7 +99,7 @@ def _labels(task: str, d: dict) -> tuple[dict, dict]:
         numeric = {f"action {k} (m)": a[:, i] for i, k in enumerate(("x start", "y start", "x final", "y final", "z"))}
         numeric |= {"object moved x (m)": move[:, 0], "object moved y (m)": move[:, 1],
                     "object moved, length (m)": np.linalg.norm(move, axis=1),
-                    "object turned (deg)": _rotation_deg(before[:, 3:], after[:, 3:])}
+                    "object turned (deg)": rotation_degrees(before[:, 3:], after[:, 3:])}
         return {"contact": d[S.CONTACT]}, numeric
     r = d[S.RESPONSE]
     return {"contact": d[S.CONTACT]}, {"slope (N/mm)": r[:, 0], "intercept (N)": r[:, 1],

@@ -87,6 +87,13 @@ def _log_gl_renderer() -> None:
         log.info("GL_RENDERER unknown (%s)", err)
 
 
+def rotation_degrees(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Angle (degrees) of the rotation between quaternions (w, x, y, z) ``q0`` and ``q1``, over
+    their last axis (two poses, or rows of them)."""
+    dot = np.clip(np.abs((np.asarray(q0) * np.asarray(q1)).sum(axis=-1)), 0.0, 1.0)
+    return np.degrees(2 * np.arccos(dot))
+
+
 def top_down_rotation(yaw: float) -> np.ndarray:
     """(3, 3) hand orientation pointing down, fingers closing along (cos yaw, sin yaw, 0)."""
     c, s = np.cos(yaw), np.sin(yaw)

@@ -6,7 +6,7 @@ import trimesh
 
 from pushgrasp.assets import build, materials, procedural
 from pushgrasp.assets.index import load_objects
-from pushgrasp.envs.workcell import Workcell
+from pushgrasp.envs.workcell import Workcell, rotation_degrees
 
 SHIPPED = load_objects()
 
@@ -296,10 +296,9 @@ def _turn_on_drop(obj) -> tuple[float, bool]:
     """Degrees the object turns in the 1 s after it is set down, and whether it is at rest then."""
     cell = Workcell(obj)
     cell.reset(np.random.default_rng(0), pose=(0.0, 0.0, 0.0), settle=0.0)
-    q = cell.data.qpos[cell.object_qpos + 3:cell.object_qpos + 7].copy()
+    before = cell.object_pose()
     cell.run(1.0)
-    q1 = cell.data.qpos[cell.object_qpos + 3:cell.object_qpos + 7]
-    return float(2 * np.degrees(np.arccos(min(1.0, abs(float(q @ q1)))))), cell.at_rest()
+    return float(rotation_degrees(before[3:], cell.object_pose()[3:])), cell.at_rest()
 
 
 def test_stable_pose_turns_a_toppling_import_onto_a_face(tmp_path, capsys):
