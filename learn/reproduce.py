@@ -214,6 +214,10 @@ class Sweep:
     ema: float = 0.0
     """Evaluate, choose and save every run's moving average of the weights with this decay
     (train-mtl --ema; not the presets' recipe). 0: off, and the runs are the sweeps' without it."""
+    bn_refresh: int | None = None
+    """Re-estimate every run's BatchNorm averages over this many training batches before each
+    evaluation (train-mtl --bn-refresh). None: each preset's recipe (0 for quick's `small` net,
+    20 for paper), and the runs are the sweeps' without it."""
     budget: float = 1.0
     """Every point's iteration budget times this (the conditions at one total still train alike):
     whether a preset's budget is long enough. 1: the preset's, and the runs are the sweeps'."""
@@ -232,6 +236,8 @@ class Sweep:
             raise ValueError(f"--folds must be >= 1, got {self.folds}")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
+        if self.bn_refresh is not None and self.bn_refresh < 0:
+            raise ValueError(f"--bn-refresh must be >= 0, got {self.bn_refresh}")
         if not self.budget > 0:
             raise ValueError(f"--budget must be > 0, got {self.budget}")
         if not self.task or any(t not in EVALUATED for t in self.task):
@@ -265,7 +271,7 @@ def train_config(sweep: Sweep, counts: dict[str, int], fold: int):
     return TrainConfig(data=sweep.data, out="", n_grasp=counts["grasp"], n_push=counts["push"],
                        n_poke=counts["poke"], arch=p.arch, iters=max(1, round(p.iterations(total) * sweep.budget)), batch=p.batch,
                        eval_every=p.eval_every, seed=fold, fold=fold, threads=sweep.threads, device=sweep.device,
-                       val_share=p.val_share, val_max=p.val_max, ema=sweep.ema,
+                       val_share=p.val_share, val_max=p.val_max, ema=sweep.ema, bn_refresh=sweep.bn_refresh,
                        grasp_success_share=REGIMES[sweep.regime] if counts["grasp"] else 0.0)
 
 
@@ -387,7 +393,7 @@ def _selected(metrics: dict, task: str) -> dict:
 
 
 RUN_COLUMNS = ["figure", "task", "regime", "total", "condition", "n_grasp", "n_push", "n_poke", "fold", "seed",
-               "preset", "ema", "iterations", "selected_iteration", "run", "code_version", "baseline"]
+               "preset", "ema", "bn_refresh", "iterations", "selected_iteration", "run", "code_version", "baseline"]
 
 
 def collect_rows(sweep: Sweep, rows) -> list[dict]:
@@ -401,8 +407,8 @@ def collect_rows(sweep: Sweep, rows) -> list[dict]:
             if (Path(cfg.out) / "key.json").is_file() else ""
         row = {"figure": point.figure, "task": point.task, "regime": sweep.regime, "total": point.total,
                "condition": point.condition, **{f"n_{t}": n for t, n in point.counts}, "fold": fold,
-               "seed": cfg.seed, "preset": sweep.preset, "ema": cfg.ema, "iterations": cfg.iters, "run": key,
-               "code_version": version, "baseline": point.baseline or ""}
+               "seed": cfg.seed, "preset": sweep.preset, "ema": cfg.ema, "bn_refresh": cfg.bn_refresh,
+               "iterations": cfg.iters, "run": key, "code_version": version, "baseline": point.baseline or ""}
         row |= _selected(m, point.task)
         for k, v in m.items():  # the ceilings are the run's; the rest are its last iteration's
             if isinstance(v, float) and not k.startswith("val_") and k != "seconds":
@@ -457,7 +463,11 @@ def summarise(sweep: Sweep, table: list[dict]) -> dict:
                     m: interval([folds[f][m] - base[f][m] for f in common]) for m in PAIRED_OTHER[task]
                     if m != metric and all(m in folds[f] and m in base[f] for f in common)}
         points_out.append(point)
-    return {"preset": sweep.preset, "regime": sweep.regime, "ema": sweep.ema, "budget": sweep.budget,
+    from pushgrasp.learn.train import RECIPES
+
+    bn_refresh = RECIPES[PRESETS[sweep.preset].arch]["bn_refresh"] if sweep.bn_refresh is None else sweep.bn_refresh
+    return {"preset": sweep.preset, "regime": sweep.regime, "ema": sweep.ema, "bn_refresh": bn_refresh,
+            "budget": sweep.budget,
             "headline": {t: HEADLINE[(t, sweep.regime)] for t in sweep.task},
             "left_out": PRESETS[sweep.preset].left_out, "points": points_out, "verdicts": verdicts(points_out)}
 

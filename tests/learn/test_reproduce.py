@@ -71,6 +71,12 @@ def test_run_key_ignores_where_and_how_fast(data, tmp_path):
     averaged = R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path), preset="smoke", ema=0.99)
     assert R.train_config(averaged, {"grasp": 8, "push": 8, "poke": 0}, 0) == dataclasses.replace(cfg, ema=0.99)
     assert R.run_key(dataclasses.replace(cfg, ema=0.99), fp) != key
+    # the small net's recipe keeps running averages; --bn-refresh re-estimates them, in runs of their own
+    assert cfg.bn_refresh == 0
+    fresh = R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path), preset="smoke", bn_refresh=20)
+    assert R.train_config(fresh, {"grasp": 8, "push": 8, "poke": 0}, 0) == dataclasses.replace(cfg, bn_refresh=20)
+    assert R.run_key(dataclasses.replace(cfg, bn_refresh=20), fp) != key
+    assert R.run_key(dataclasses.replace(cfg, bn_refresh=0), fp) == key  # the recipe's value, spelt out
     # --budget scales every point's iterations alike and makes runs of their own
     longer = R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path), preset="smoke", budget=2)
     assert R.train_config(longer, {"grasp": 8, "push": 8, "poke": 0}, 0) == dataclasses.replace(cfg, iters=2 * cfg.iters)
@@ -145,6 +151,9 @@ def test_bad_sweeps_are_refused(data, tmp_path, capsys):
     assert "50% push + 50% grasp" in capsys.readouterr().err
     assert R.main(["fig5", "--data", str(data), "--out", str(tmp_path / "e"), "--preset", "smoke", "--ema", "1"]) == 2
     assert "--ema" in capsys.readouterr().err
+    assert R.main(["fig5", "--data", str(data), "--out", str(tmp_path / "e"), "--preset", "smoke",
+                   "--bn-refresh", "-1"]) == 2
+    assert "--bn-refresh" in capsys.readouterr().err
     assert R.main(["fig5", "--data", str(data), "--out", str(tmp_path / "b"), "--preset", "smoke", "--budget", "0"]) == 2
     assert "--budget must be > 0" in capsys.readouterr().err
 
@@ -179,8 +188,9 @@ def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
     first = csv_rows[0]
     assert {"figure", "task", "total", "n_grasp", "n_push", "n_poke", "fold", "seed", "preset", "ema", "code_version",
             "selected_iteration", "grasp_error", "grasp_balanced_error", "grasp_auc"} <= first.keys()
-    assert first["code_version"].startswith("0.") and float(first["ema"]) == 0.0
+    assert first["code_version"].startswith("0.") and float(first["ema"]) == 0.0 and first["bn_refresh"] == "0"
     summary = json.loads((out / "summary.json").read_text())
+    assert summary["bn_refresh"] == 0  # the small net's recipe, resolved
     pts = summary["points"]
     assert len(pts) == len({(r["figure"], r["task"], r["total"], r["condition"]) for r in csv_rows})
     multi = next(p for p in pts if p["figure"] == "fig5" and p["condition"] != "task-specific")
