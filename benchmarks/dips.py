@@ -61,10 +61,11 @@ def pair(a: list[dict], b: list[dict]) -> dict:
     both = list(zip(a, b, strict=False))  # one of them may have stopped early
     if any(x["iteration"] != y["iteration"] for x, y in both):
         raise ValueError("the two runs were not evaluated at the same iterations")
+    val_gain = [y["val"] - x["val"] for x, y in both]
+    test_gain = [y["test"] - x["test"] for x, y in both]
     return {"same_losses": all(x["loss"] == y["loss"] for x, y in both), "evaluations": len(both),
-            "val_higher": sum(y["val"] > x["val"] for x, y in both),
-            "test_higher": sum(y["test"] > x["test"] for x, y in both),
-            "val_gain": [y["val"] - x["val"] for x, y in both], "test_gain": [y["test"] - x["test"] for x, y in both]}
+            "val_higher": sum(g > 0 for g in val_gain), "test_higher": sum(g > 0 for g in test_gain),
+            "val_gain": val_gain, "test_gain": test_gain}
 
 
 def _config(run: Path) -> str:
@@ -104,7 +105,7 @@ def main(argv=None) -> int:
             where = ", ".join(f"{d['iteration']} (-{d['fall']:.3f}, test loss {d['test_loss']:.2f})" for d in found)
             print(f"{name}  [{_config(Path(name))}]  {len(evals)} evaluations  dips: {where or 'none'}")
         print(f"{n} of {len(kept)} distinct runs dip ({len(runs) - len(kept)} sharing a start left out)")
-    gains = {"val": [], "test": [], "val_higher": 0, "test_higher": 0, "evaluations": 0}
+    val_gain, test_gain = [], []
     for first, second, x, y in pairs:
         r = pair(x, y)
         print(f"\n{first} against {second}: losses equal at every logged iteration: {r['same_losses']}")
@@ -113,14 +114,12 @@ def main(argv=None) -> int:
             mark = ["DIP" if e["iteration"] in d else "   " for d in down]
             print(f"  {e['iteration']:>6}  validation AUC {e['val']:.3f} {mark[0]} / {f['val']:.3f} {mark[1]}"
                   f"  test AUC {e['test']:.3f} / {f['test']:.3f}")
-        gains["val"] += r["val_gain"]
-        gains["test"] += r["test_gain"]
-        for k in ("val_higher", "test_higher", "evaluations"):
-            gains[k] += r[k]
+        val_gain += r["val_gain"]
+        test_gain += r["test_gain"]
     if pairs:
-        print(f"\nthe second of each pair higher at {gains['val_higher']} of {gains['evaluations']} evaluations on "
-              f"validation (median {statistics.median(gains['val']):+.3f}) and {gains['test_higher']} on test "
-              f"(median {statistics.median(gains['test']):+.3f})")
+        print(f"\nthe second of each pair higher at {sum(g > 0 for g in val_gain)} of {len(val_gain)} evaluations "
+              f"on validation (median {statistics.median(val_gain):+.3f}) and {sum(g > 0 for g in test_gain)} on "
+              f"test (median {statistics.median(test_gain):+.3f})")
     return 0
 
 

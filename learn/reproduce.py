@@ -261,6 +261,14 @@ class Sweep:
     def n_folds(self) -> int:
         return self.folds or PRESETS[self.preset].folds
 
+    @property
+    def runs_bn_refresh(self) -> int:
+        """The batches every run re-estimates its BatchNorm averages over: --bn-refresh, or the
+        preset's recipe (train-mtl's RECIPES) where it is not given."""
+        from pushgrasp.learn.train import RECIPES
+
+        return RECIPES[PRESETS[self.preset].arch]["bn_refresh"] if self.bn_refresh is None else self.bn_refresh
+
 
 def train_config(sweep: Sweep, counts: dict[str, int], fold: int):
     """The TrainConfig of one run (its ``out`` left empty: the key decides it)."""
@@ -463,10 +471,7 @@ def summarise(sweep: Sweep, table: list[dict]) -> dict:
                     m: interval([folds[f][m] - base[f][m] for f in common]) for m in PAIRED_OTHER[task]
                     if m != metric and all(m in folds[f] and m in base[f] for f in common)}
         points_out.append(point)
-    from pushgrasp.learn.train import RECIPES
-
-    bn_refresh = RECIPES[PRESETS[sweep.preset].arch]["bn_refresh"] if sweep.bn_refresh is None else sweep.bn_refresh
-    return {"preset": sweep.preset, "regime": sweep.regime, "ema": sweep.ema, "bn_refresh": bn_refresh,
+    return {"preset": sweep.preset, "regime": sweep.regime, "ema": sweep.ema, "bn_refresh": sweep.runs_bn_refresh,
             "budget": sweep.budget,
             "headline": {t: HEADLINE[(t, sweep.regime)] for t in sweep.task},
             "left_out": PRESETS[sweep.preset].left_out, "points": points_out, "verdicts": verdicts(points_out)}
