@@ -1,6 +1,7 @@
 """`evaluate-in-sim`: the trained model against baselines, closed loop, on novel objects.
 
     $ evaluate-in-sim --checkpoint runs/mtl --task all --episodes 100 --out runs/mtl/eval
+    $ evaluate-in-sim --objects my_objects --task grasp --episodes 200 --out baselines  # no model yet
 
 Every policy meets the same seeded episodes (same object, same pose), so comparisons are
 paired (``evaluate.rollouts``). Grasps and pushes are executed with the primitives
@@ -35,8 +36,9 @@ SPLITS = ("train", "test", "all")
 
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
-    checkpoint: str
-    """Run folder or model.safetensors written by train-mtl."""
+    checkpoint: str | None = None
+    """Run folder or model.safetensors written by train-mtl; without it only the baselines run
+    (grasp and push episodes; --out needed), e.g. on one's own objects before any training."""
     task: str = "all"
     """grasp, push, poke or all (the heads the model has)."""
     episodes: int = 100
@@ -111,6 +113,8 @@ class EvalConfig:
         from pushgrasp.backends import check
 
         check(self.backend, self.address)
+        if self.checkpoint is None:
+            self._check_without_model()
         if self.split not in SPLITS:
             raise ValueError(f"--split must be one of {', '.join(SPLITS)}, got {self.split!r}")
         from pushgrasp.episodes.policies import names  # here, not at import: it loads mujoco
@@ -120,17 +124,34 @@ class EvalConfig:
         if bad:
             raise ValueError(f"unknown baseline(s) {bad}; choose from {', '.join(known)}")
 
+    def _check_without_model(self) -> None:
+        """Without --checkpoint only the baselines run: refuse what needs the model."""
+        if self.task == "poke":
+            raise ValueError("--task poke evaluates the model's poke head: it needs --checkpoint")
+        if self.task == "grasp" and not self.baselines:
+            raise ValueError("no --checkpoint and no --baselines: nothing to evaluate")
+        if self.out is None:
+            raise ValueError("without --checkpoint there is no run folder to write into: give --out")
+        model_only = {"--candidates": self.candidates is not None, "--symmetries": self.symmetries,
+                      "--axes": self.axes, "--ensemble": bool(self.ensemble), "--veto": bool(self.veto),
+                      "--near-axis": self.near_axis is not None}
+        asked = [name for name, on in model_only.items() if on]
+        if asked:
+            raise ValueError(f"{', '.join(asked)} change(s) how the model grasps: it needs --checkpoint")
+
 
 def _policies(cfg: EvalConfig, net, norm: dict, device, task: str) -> dict:
+    """The policies of ``task``'s episodes, by name: the model's (when there is one) and the baselines."""
     from pushgrasp.episodes.policies import make
 
     if task == "grasp":
         chosen = {"candidates": cfg.candidates} if cfg.candidates is not None else {}
-        model = make("grasp", "model", net=net, device=device, symmetries=cfg.symmetries, axes=cfg.axes,
-                     ensemble=_ensemble(cfg), veto=cfg.veto, near_axis=cfg.near_axis, **chosen)
-        return {"model": model, **{b: make("grasp", b) for b in cfg.baselines}}
-    return {"model": make("push", "model", net=net, norm=norm, device=device),
-            "no push": make("push", "no push"), "random": make("push", "random")}
+        model = {} if net is None else {
+            "model": make("grasp", "model", net=net, device=device, symmetries=cfg.symmetries, axes=cfg.axes,
+                          ensemble=_ensemble(cfg), veto=cfg.veto, near_axis=cfg.near_axis, **chosen)}
+        return {**model, **{b: make("grasp", b) for b in cfg.baselines}}
+    model = {} if net is None else {"model": make("push", "model", net=net, norm=norm, device=device)}
+    return {**model, "no push": make("push", "no push"), "random": make("push", "random")}
 
 
 def _ensemble(cfg: EvalConfig) -> tuple:
@@ -158,7 +179,7 @@ def _prepare(cfg: EvalConfig, task: str) -> None:
         import torch
 
         torch.set_num_threads(cfg.threads or 1)
-    net, norm = checkpoint.load(cfg.checkpoint)
+    net, norm = checkpoint.load(cfg.checkpoint) if cfg.checkpoint else (None, {})
     eps = rollouts.EvalEpisodes(load_objects(cfg.objects).split(cfg.split), cfg.seed, task,
                                 still=cfg.still if task == "grasp" else 0.0)
     if task == "poke":
@@ -195,9 +216,11 @@ def _evaluate(cfg: EvalConfig, task: str, norm: dict, out: Path, bar) -> tuple[d
         poke = norm["poke"]
         return rollouts.summarise_poke(rows, np.array(poke["mean"]), np.array(poke["std"])), rows
     if task == "grasp":
-        result, cols = rollouts.summarise_grasp(rows, ["model", *cfg.baselines]), 1 + len(cfg.baselines)
+        names = [*(["model"] if cfg.checkpoint else []), *cfg.baselines]
+        result, cols = rollouts.summarise_grasp(rows, names), len(names)
     else:
-        result, cols = rollouts.summarise_push(rows), len(rollouts.PUSH_POLICIES)
+        result = rollouts.summarise_push(rows)
+        cols = len(rollouts.PUSH_POLICIES) - (cfg.checkpoint is None)
     report.save_grid([d for i in sorted(drawn) for d in drawn[i]], out / f"rollouts_{task}.png", cols=cols)
     return result, rows
 
@@ -217,12 +240,16 @@ def _key(cfg: EvalConfig) -> str:
               if k not in ("out", "episodes", "rollout_images", "workers", "threads", "backend", "address")
               and not (k in _LATER and v == _LATER[k])}  # as before these existed: unfinished runs resume
     h = hashlib.sha256(json.dumps(fields, sort_keys=True, default=str).encode())
-    for path in (cfg.checkpoint, *cfg.ensemble):
+    for path in (*([cfg.checkpoint] if cfg.checkpoint else []), *cfg.ensemble):
         h.update(checkpoint_path(path).read_bytes())
     return h.hexdigest()[:16]
 
 
 def _heads(cfg: EvalConfig, net) -> list[str]:
+    """The tasks to evaluate: those asked that the model has a head for; without a model, the
+    tasks with baselines (grasp with --baselines, push)."""
+    if net is None:
+        return [cfg.task] if cfg.task != "all" else ["grasp", "push"] if cfg.baselines else ["push"]
     tasks = [t for t in ("grasp", "push", "poke") if t in net.tasks] if cfg.task == "all" else [cfg.task]
     for t in tasks:
         if t not in net.tasks:
@@ -276,7 +303,8 @@ def policy_outcomes(spec: str) -> dict[int, tuple[int, str]]:
 
 
 def run(cfg: EvalConfig) -> dict:
-    """Evaluate ``cfg.checkpoint`` on every task asked; writes the outputs, returns the results."""
+    """Evaluate ``cfg.checkpoint`` (or, without one, the baselines alone) on every task asked;
+    writes the outputs, returns the results."""
     from tqdm import tqdm
 
     from pushgrasp.assets.index import load_objects
@@ -284,7 +312,7 @@ def run(cfg: EvalConfig) -> dict:
 
     if not load_objects(cfg.objects).split(cfg.split):
         raise ValueError(f"the object set has no {cfg.split!r} objects")
-    net, norm = checkpoint.load(cfg.checkpoint)
+    net, norm = checkpoint.load(cfg.checkpoint) if cfg.checkpoint else (None, {})
     tasks = _heads(cfg, net)
     if cfg.ensemble:
         if "grasp" not in tasks:

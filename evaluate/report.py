@@ -85,7 +85,7 @@ def plot_results(results: dict, path: Path) -> None:
             ax.set_ylabel("final position error to goal, cm (95% CI)")
         # rounding can put an interval's end a hair inside its estimate (a rate of 100%)
         lo, hi = (np.nan_to_num(np.clip(e, 0, None)) for e in (lo, hi))
-        ax.bar(names, vals, yerr=[lo, hi], capsize=4, color=["tab:blue"] + ["tab:gray"] * (len(names) - 1))
+        ax.bar(names, vals, yerr=[lo, hi], capsize=4, color=["tab:blue" if n == "model" else "tab:gray" for n in names])
         ax.set_title(f"{task}: n = {results[task][names[0]]['trials']} episodes per policy")
         ax.tick_params(axis="x", labelrotation=15)
     fig.tight_layout()
@@ -98,7 +98,7 @@ def plot_objects(rows: list[dict], path: Path) -> None:
     area the object's episodes; points above the diagonal are objects the model grasps better."""
     rows = [r for r in rows if r["task"] == "grasp"]
     baselines = [p for p in dict.fromkeys(r["policy"] for r in rows) if p != "model"]
-    if not baselines:
+    if not baselines or not any(r["policy"] == "model" for r in rows):
         return
     import matplotlib
 

@@ -135,7 +135,7 @@ def grasp_episode(eps: EvalEpisodes, i: int, policies: dict, draw: bool) -> tupl
 
 def summarise_grasp(rows: list[dict], names: list[str]) -> dict:
     """Success rate of each policy with its Wilson interval, and each baseline paired with the
-    model; and how many of its episodes' frames were drawn while the object still moved
+    model (when one ran); and how many of its episodes' frames were drawn while the object still moved
     (``frames_moving`` of ``frames_counted``: rows resumed from older versions do not say)."""
     episodes = {r["episode"] for r in rows if r["policy"] == names[0]}
     rows = [r for r in rows if r["episode"] in episodes]
@@ -191,15 +191,15 @@ def _push_row(cell, obs: Observation, goal_pose: np.ndarray, policy, prng) -> tu
 
 def push_episode(eps: EvalEpisodes, i: int, policies: dict, draw: bool) -> tuple[list, list]:
     """Every push policy from episode i's start toward its goal (``policies`` maps names to
-    policies; "true action" is built from the goal's push); returns (rows, rollout images,
-    drawn if ``draw``). An episode without a goal has no rows."""
+    policies, the model's when there is one; "true action" is built from the goal's push);
+    returns (rows, rollout images, drawn if ``draw``). An episode without a goal has no rows."""
     found = push_goal(eps, i)
     if found is None:
         log.info("push episode %d has no contact goal in %d tries; skipped", i, GOAL_TRIES)
         return [], []
     obs, goal_pose, true = found
     rows, drawn = [], []
-    for name in PUSH_POLICIES:
+    for name in (n for n in PUSH_POLICIES if n in policies or n == "true action"):
         policy = make("push", name, action=true) if name == "true action" else policies[name]
         cell, rng = eps.get(i)
         guarded(cell.reset, rng)  # the same scene, set up without error a moment ago

@@ -75,6 +75,32 @@ def test_evaluate_writes_results(run_dir, tmp_path):
     assert (tmp_path / "objects_grasp.png").stat().st_size > 0
 
 
+def test_the_baselines_run_alone_without_a_checkpoint_as_they_run_beside_a_model(run_dir, tmp_path, capsys):
+    alone = tmp_path / "alone"
+    assert evaluate(["--task", "all", "--episodes", "3", "--out", str(alone)]) == 0
+    r = json.loads((alone / "results.json").read_text())
+    assert set(r) == {"grasp", "push"}  # no poke: that is the model's head alone
+    assert set(r["grasp"]) == {"random", "heuristic"} and set(r["push"]) == {"no push", "random", "true action"}
+    assert "paired_with_model" not in r["grasp"]["heuristic"]
+    assert (alone / "results.png").stat().st_size > 0 and not (alone / "objects_grasp.png").exists()
+    beside = tmp_path / "beside"
+    evaluate_run(EvalConfig(checkpoint=str(run_dir), task="all", episodes=3, out=str(beside)))
+
+    def rows(folder, policies):
+        with open(folder / "episodes.csv", newline="") as f:
+            return sorted((r["task"], r["episode"], r["policy"], r.get("success"), r.get("position_error_cm"))
+                          for r in csv.DictReader(f) if r["policy"] in policies)
+
+    names = {"random", "heuristic", "no push", "true action"}
+    assert rows(alone, names) == rows(beside, names) and len(rows(alone, names)) == 6 + 9
+    for argv, says in ((["--task", "poke", "--out", str(tmp_path / "p")], "needs --checkpoint"),
+                       (["--task", "grasp"], "give --out"),
+                       (["--task", "grasp", "--baselines", "", "--out", str(tmp_path / "n")], "nothing to evaluate"),
+                       (["--out", str(tmp_path / "v"), "--veto", "0.3", "--axes"], "--axes, --veto")):
+        assert evaluate(argv) == 2
+        assert says in capsys.readouterr().err
+
+
 def test_evaluation_is_deterministic(run_dir, tmp_path):
     cfg = dict(checkpoint=str(run_dir), task="grasp", episodes=3)
     a = evaluate_run(EvalConfig(**cfg, out=str(tmp_path / "a")))
