@@ -92,7 +92,11 @@ def main(argv=None) -> int:
             first, sep, second = spec.partition(":")
             if not sep or not first or not second:
                 raise ValueError(f"--pairs takes A:B, got {spec!r}")
-            pairs.append((first, second, read(Path(first)), read(Path(second))))
+            x, y = read(Path(first)), read(Path(second))
+            try:
+                pairs.append((first, second, x, y, pair(x, y)))
+            except ValueError as e:
+                raise ValueError(f"--pairs {spec}: {e}") from None
     except ValueError as e:
         print(f"dips: {e}", file=sys.stderr)
         return 2
@@ -106,8 +110,7 @@ def main(argv=None) -> int:
             print(f"{name}  [{_config(Path(name))}]  {len(evals)} evaluations  dips: {where or 'none'}")
         print(f"{n} of {len(kept)} distinct runs dip ({len(runs) - len(kept)} sharing a start left out)")
     val_gain, test_gain = [], []
-    for first, second, x, y in pairs:
-        r = pair(x, y)
+    for first, second, x, y, r in pairs:
         print(f"\n{first} against {second}: losses equal at every logged iteration: {r['same_losses']}")
         down = [{d["iteration"] for d in dips(run, a.drop)} for run in (x, y)]
         for e, f in zip(x, y, strict=False):

@@ -10,7 +10,7 @@ def _script():
     return benchmark_script("dips")
 
 
-def _run(folder: Path, vals, tests=None, losses=None) -> Path:
+def _run(folder: Path, vals, tests=None, losses=None, every=500) -> Path:
     folder.mkdir(parents=True)
     tests = tests or [0.7] * len(vals)
     losses = losses or [0.5 - 0.01 * i for i in range(len(vals))]
@@ -18,7 +18,7 @@ def _run(folder: Path, vals, tests=None, losses=None) -> Path:
         w = csv.DictWriter(f, fieldnames=["iteration", "loss", "grasp_auc", "grasp_loss", "val_grasp_auc"])
         w.writeheader()
         for i, (v, t, lo) in enumerate(zip(vals, tests, losses, strict=True)):
-            w.writerow({"iteration": 500 * (i + 1), "loss": lo, "grasp_auc": t, "grasp_loss": 0.6, "val_grasp_auc": v})
+            w.writerow({"iteration": every * (i + 1), "loss": lo, "grasp_auc": t, "grasp_loss": 0.6, "val_grasp_auc": v})
     return folder
 
 
@@ -64,3 +64,6 @@ def test_bad_input_is_named(tmp_path, capsys):
     _run(tmp_path / "r", [0.8, 0.9])
     assert s.main(["--pairs", str(tmp_path / "r")]) == 2
     assert "--pairs takes A:B" in capsys.readouterr().err
+    _run(tmp_path / "often", [0.8, 0.9], every=250)
+    assert s.main(["--pairs", f"{tmp_path / 'r'}:{tmp_path / 'often'}"]) == 2
+    assert "not evaluated at the same iterations" in capsys.readouterr().err
