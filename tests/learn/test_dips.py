@@ -1,4 +1,4 @@
-"""benchmarks/dips.py: a run's one-evaluation falls of its validation AUC, and two trainings of one run side by side."""
+"""benchmarks/dips.py: a run's one-evaluation worsenings of its validation figure (grasp AUC or push MSE), and two trainings of one run side by side."""
 
 import csv
 from pathlib import Path
@@ -67,3 +67,33 @@ def test_bad_input_is_named(tmp_path, capsys):
     _run(tmp_path / "often", [0.8, 0.9], every=250)
     assert s.main(["--pairs", f"{tmp_path / 'r'}:{tmp_path / 'often'}"]) == 2
     assert "not evaluated at the same iterations" in capsys.readouterr().err
+
+
+def _push_run(folder: Path, vals, tests, losses=None) -> Path:
+    folder.mkdir(parents=True)
+    losses = losses or [1.5 - 0.1 * i for i in range(len(vals))]
+    with (folder / "metrics.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["iteration", "loss", "push_mse", "val_push_mse", "grasp_auc", "val_grasp_auc"])
+        w.writeheader()
+        for i, (v, t, lo) in enumerate(zip(vals, tests, losses, strict=True)):
+            w.writerow({"iteration": 100 * (i + 1), "loss": lo, "push_mse": t, "val_push_mse": v,
+                        "grasp_auc": "", "val_grasp_auc": ""})  # a push-only run: no grasp figures
+    return folder
+
+
+def test_push_reads_the_mse_where_a_dip_is_a_rise_and_lower_is_better(tmp_path, capsys):
+    s = _script()
+    first = _push_run(tmp_path / "p", [0.9, 1.2, 0.7, 0.72], [0.95, 1.1, 0.75, 0.7])
+    again = _push_run(tmp_path / "pr", [0.6, 0.58, 0.57, 0.59], [0.62, 0.6, 0.6, 0.61])
+    evals = s.read(first, "push")
+    assert [(d["iteration"], round(d["fall"], 3)) for d in s.dips(evals, 0.05, -1)] == [(200, 0.3)]
+    r = s.pair(evals, s.read(again, "push"), -1)
+    assert r["same_losses"] and (r["val_higher"], r["test_higher"]) == (4, 4)
+    png = tmp_path / "pairs.png"
+    assert s.main(["--task", "push", "--pairs", f"{first}:{again}", "--plot", str(png)]) == 0
+    assert png.stat().st_size > 0
+    out = capsys.readouterr().out
+    assert "validation MSE 1.200 DIP / 0.580    " in out
+    assert "lower at 4 of 4 evaluations on validation (median -0.215)" in out  # -0.62, -0.30, -0.13, -0.13
+    assert s.main([str(first)]) == 2  # read as grasp, the push-only run has nothing to read
+    assert "no grasp validation figures" in capsys.readouterr().err
