@@ -85,7 +85,7 @@ def pair(a: list[dict], b: list[dict], sign: int = +1) -> dict:
     val_gain = [sign * (y["val"] - x["val"]) for x, y in both]
     test_gain = [sign * (y["test"] - x["test"]) for x, y in both]
     return {"same_losses": all(x["loss"] == y["loss"] for x, y in both), "evaluations": len(both),
-            "val_higher": sum(g > 0 for g in val_gain), "test_higher": sum(g > 0 for g in test_gain),
+            "val_better": sum(g > 0 for g in val_gain), "test_better": sum(g > 0 for g in test_gain),
             "val_gain": val_gain, "test_gain": test_gain}
 
 

@@ -47,7 +47,7 @@ def test_pairs_check_the_losses_and_count_where_the_second_is_higher(tmp_path, c
     again = _run(tmp_path / "rr", [0.82, 0.84, 0.84], tests=[0.72, 0.74, 0.74])
     other = _run(tmp_path / "x", [0.82, 0.84, 0.84], losses=[0.1, 0.2, 0.3])
     r = s.pair(s.read(first), s.read(again))
-    assert r["same_losses"] and (r["val_higher"], r["test_higher"], r["evaluations"]) == (2, 2, 3)
+    assert r["same_losses"] and (r["val_better"], r["test_better"], r["evaluations"]) == (2, 2, 3)
     assert not s.pair(s.read(first), s.read(other))["same_losses"]
     assert s.main(["--pairs", f"{first}:{again}"]) == 0
     out = capsys.readouterr().out
@@ -88,7 +88,7 @@ def test_push_reads_the_mse_where_a_dip_is_a_rise_and_lower_is_better(tmp_path, 
     evals = s.read(first, "push")
     assert [(d["iteration"], round(d["fall"], 3)) for d in s.dips(evals, 0.05, -1)] == [(200, 0.3)]
     r = s.pair(evals, s.read(again, "push"), -1)
-    assert r["same_losses"] and (r["val_higher"], r["test_higher"]) == (4, 4)
+    assert r["same_losses"] and (r["val_better"], r["test_better"]) == (4, 4)
     png = tmp_path / "pairs.png"
     assert s.main(["--task", "push", "--pairs", f"{first}:{again}", "--plot", str(png)]) == 0
     assert png.stat().st_size > 0
