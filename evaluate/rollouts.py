@@ -135,8 +135,9 @@ def grasp_episode(eps: EvalEpisodes, i: int, policies: dict, draw: bool) -> tupl
 
 def summarise_grasp(rows: list[dict], names: list[str]) -> dict:
     """Success rate of each policy with its Wilson interval, and each baseline paired with the
-    model (when one ran); and how many of its episodes' frames were drawn while the object still moved
-    (``frames_moving`` of ``frames_counted``: rows resumed from older versions do not say)."""
+    model (when one ran); and how many of its episodes' frames were drawn while the object
+    still moved (``frames_moving`` of ``frames_counted``: rows resumed from older versions do
+    not say)."""
     episodes = {r["episode"] for r in rows if r["policy"] == names[0]}
     rows = [r for r in rows if r["episode"] in episodes]
     model = [r["success"] for r in rows if r["policy"] == "model"]
