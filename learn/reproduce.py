@@ -39,7 +39,7 @@ log = logging.getLogger(__name__)
 FIGURES = ("fig5", "fig6", "fig7")
 EVALUATED = ("grasp", "push")
 REGIMES = {"collected": 0.0, "paper": 0.075}  # share of successful grasps: as collected; the paper's 3K of 40K
-CPU_IMAGES_PER_S = {"small": 1400, "paper": 73}  # train-mtl on 2 CPU cores at best, evaluation included (docs/benchmarks.md)
+CPU_IMAGES_PER_S = {"small": 1400, "paper": 73}  # train-mtl on 2 CPU cores, evaluation included (docs/benchmarks.md)
 PAIRED_OTHER = {"grasp": ("grasp_error", "grasp_balanced_error", "grasp_auc"), "push": ("push_mse_m",)}
 HEADLINE = {("grasp", "collected"): "grasp_error", ("grasp", "paper"): "grasp_balanced_error",
             ("push", "collected"): "push_mse", ("push", "paper"): "push_mse"}
@@ -562,9 +562,9 @@ def print_plan(sweep: Sweep, rows) -> None:
               f"{cfg.iters:6d} it  {key}  {state}")
     n = sum(images(c) for c in todo.values())
     arch = PRESETS[sweep.preset].arch
-    print(f"{len(seen)} runs, {len(todo)} to train: {n / 1e6:.1f} M images through the tower, at least "
-          f"{n / CPU_IMAGES_PER_S[arch] / 3600:.1f} h on 2 CPU cores at {CPU_IMAGES_PER_S[arch]} images/s, the most "
-          f"train-mtl keeps there (a sweep of two workers alone kept 966; docs/benchmarks.md, \"Sweeps\")")
+    print(f"{len(seen)} runs, {len(todo)} to train: {n / 1e6:.1f} M images through the tower, about "
+          f"{n / CPU_IMAGES_PER_S[arch] / 3600:.1f} h on 2 CPU cores at {CPU_IMAGES_PER_S[arch]} images/s "
+          f"(sweeps there took 0.8 to 1.5 times as long; docs/benchmarks.md, \"Sweeps\")")
 
 
 def _ci(ci) -> str:
