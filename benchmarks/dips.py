@@ -62,8 +62,8 @@ def read(run: Path, task: str = "grasp") -> list[dict]:
 def dips(evals: list[dict], drop: float, sign: int = +1) -> list[dict]:
     """The evaluations whose validation figure is more than ``drop`` worse than the one before
     (``sign`` +1: higher is better)."""
-    steps = zip(evals, evals[1:], strict=False)
-    return [b | {"fall": sign * (a["val"] - b["val"])} for a, b in steps if sign * (a["val"] - b["val"]) > drop]
+    falls = [(b, sign * (a["val"] - b["val"])) for a, b in zip(evals, evals[1:], strict=False)]
+    return [b | {"fall": fall} for b, fall in falls if fall > drop]
 
 
 def distinct(runs: dict[str, list[dict]]) -> dict[str, list[dict]]:
@@ -89,10 +89,16 @@ def pair(a: list[dict], b: list[dict], sign: int = +1) -> dict:
             "val_gain": val_gain, "test_gain": test_gain}
 
 
-def _config(run: Path) -> str:
+def _run_config(run: Path) -> dict:
+    """A run's config.json; empty when it has none that reads."""
     try:
-        c = json.loads((Path(run) / "config.json").read_text())
+        return json.loads((Path(run) / "config.json").read_text())
     except (OSError, ValueError):
+        return {}
+
+
+def _config(run: Path) -> str:
+    if not (c := _run_config(run)):
         return ""
     return (f"{c.get('arch')} {c.get('resolved_precision', '')} {c.get('modality', 'rgb')} "
             f"bn-refresh {c.get('bn_refresh', 0)}")
@@ -100,9 +106,7 @@ def _config(run: Path) -> str:
 
 def _title(run: Path) -> str:
     """A run's folder name and what it trained on (its config.json), for a panel's title."""
-    try:
-        c = json.loads((run / "config.json").read_text())
-    except (OSError, ValueError):
+    if not (c := _run_config(run)):
         return run.name
     counts = ", ".join(f"{c[f'n_{t}']} {t}" for t in ("grasp", "push", "poke") if c.get(f"n_{t}"))
     return f"{run.name}: {counts}, seed {c.get('seed')}"

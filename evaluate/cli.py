@@ -154,6 +154,13 @@ def _policies(cfg: EvalConfig, net, norm: dict, device, task: str) -> dict:
     return {**model, "no push": make("push", "no push"), "random": make("push", "random")}
 
 
+def _model(cfg: EvalConfig) -> tuple:
+    """(network, label normalisation) of ``--checkpoint``; (None, {}) without one: the baselines alone."""
+    from pushgrasp.learn import checkpoint
+
+    return checkpoint.load(cfg.checkpoint) if cfg.checkpoint else (None, {})
+
+
 def _ensemble(cfg: EvalConfig) -> tuple:
     """The networks of ``--ensemble``, each checked for a grasp head."""
     from pushgrasp.learn import checkpoint
@@ -173,13 +180,12 @@ def _prepare(cfg: EvalConfig, task: str) -> None:
     """A worker's model, episodes and policies for ``task`` (once per process)."""
     from pushgrasp.assets.index import load_objects
     from pushgrasp.evaluate import rollouts
-    from pushgrasp.learn import checkpoint
 
     if cfg.threads or cfg.workers > 1 or cfg.backend == "ray":  # by default one core per worker
         import torch
 
         torch.set_num_threads(cfg.threads or 1)
-    net, norm = checkpoint.load(cfg.checkpoint) if cfg.checkpoint else (None, {})
+    net, norm = _model(cfg)
     eps = rollouts.EvalEpisodes(load_objects(cfg.objects).split(cfg.split), cfg.seed, task,
                                 still=cfg.still if task == "grasp" else 0.0)
     if task == "poke":
@@ -216,12 +222,11 @@ def _evaluate(cfg: EvalConfig, task: str, norm: dict, out: Path, bar) -> tuple[d
         poke = norm["poke"]
         return rollouts.summarise_poke(rows, np.array(poke["mean"]), np.array(poke["std"])), rows
     if task == "grasp":
-        names = [*(["model"] if cfg.checkpoint else []), *cfg.baselines]
-        result, cols = rollouts.summarise_grasp(rows, names), len(names)
+        result = rollouts.summarise_grasp(rows, [*(["model"] if cfg.checkpoint else []), *cfg.baselines])
     else:
         result = rollouts.summarise_push(rows)
-        cols = len(rollouts.PUSH_POLICIES) - (cfg.checkpoint is None)
-    report.save_grid([d for i in sorted(drawn) for d in drawn[i]], out / f"rollouts_{task}.png", cols=cols)
+    # one column per policy that ran
+    report.save_grid([d for i in sorted(drawn) for d in drawn[i]], out / f"rollouts_{task}.png", cols=len(result))
     return result, rows
 
 
@@ -308,11 +313,10 @@ def run(cfg: EvalConfig) -> dict:
     from tqdm import tqdm
 
     from pushgrasp.assets.index import load_objects
-    from pushgrasp.learn import checkpoint
 
     if not load_objects(cfg.objects).split(cfg.split):
         raise ValueError(f"the object set has no {cfg.split!r} objects")
-    net, norm = checkpoint.load(cfg.checkpoint) if cfg.checkpoint else (None, {})
+    net, norm = _model(cfg)
     tasks = _heads(cfg, net)
     if cfg.ensemble:
         if "grasp" not in tasks:
