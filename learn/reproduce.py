@@ -16,6 +16,9 @@ OUT/runs.csv has one row per run and point it serves, OUT/summary.json the mean 
 interval over folds of each point and the paired per-fold difference from the point's
 baseline (task-specific; r = 1; 100% of the evaluated task), and verdicts on the paper's
 claims; OUT/fig5.png, fig6.png, fig7.png draw them in the layout of the paper's figures.
+They cover every sweep run into OUT (OUT/sweep.json records each), so sweeps of one figure
+after another into one folder give one summary; the sweeps of a folder share its data and
+the settings that change every run (preset, regime, ema, bn_refresh, budget).
 """
 
 from __future__ import annotations
@@ -324,6 +327,69 @@ def plan(sweep: Sweep) -> list[tuple[Point, int, str, object]]:
     return rows
 
 
+RESULT_SETTINGS = ("data", "preset", "regime", "ema", "bn_refresh", "budget")
+"""What a folder's summary.json is of: every sweep run into one --out folder shares these."""
+SCOPE = ("figures", "task", "condition", "total", "folds")
+"""What the sweeps run into one folder may differ in: the summary is of all of them together."""
+
+
+def _settings(sweep: Sweep) -> dict:
+    s = {k: getattr(sweep, k) for k in RESULT_SETTINGS}
+    return s | {"data": list(s["data"]), "bn_refresh": sweep.runs_bn_refresh}
+
+
+def _entries(out: str) -> list[dict]:
+    """OUT/sweep.json's record, one dict a sweep (a folder of an earlier version records its
+    last sweep alone, as a bare dict)."""
+    f = Path(out) / "sweep.json"
+    if not f.is_file():
+        return []
+    record = json.loads(f.read_text())
+    return record.get("sweeps", [record])
+
+
+def recorded(sweep: Sweep) -> list[Sweep]:
+    """The sweeps recorded as run into ``sweep``'s folder; ValueError if they were run with other
+    settings than ``sweep``'s, whose results one summary cannot hold: it names them."""
+    out = []
+    for d in _entries(sweep.out):
+        d = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in {*RESULT_SETTINGS, *SCOPE}}
+        other = Sweep(**d, out=sweep.out)  # how a sweep was computed (threads, workers, backend) changes no result
+        if _settings(other) != _settings(sweep):
+            differ = [f"--{k.replace('_', '-')} {_flag(getattr(other, k))}" for k in RESULT_SETTINGS
+                      if _settings(other)[k] != _settings(sweep)[k]]
+            raise ValueError(f"{sweep.out} holds a sweep run with {', '.join(differ)}; the runs.csv and "
+                             f"summary.json of one folder are of one setting: give this sweep another --out")
+        out.append(other)
+    return out
+
+
+def _flag(v) -> str:
+    return " ".join(map(str, v)) if isinstance(v, tuple) else str(v)
+
+
+def record(sweep: Sweep, version: str) -> None:
+    """Add ``sweep`` to OUT/sweep.json's record unless a sweep of the same scope is there
+    (ValueError, and nothing written, for a folder swept with other settings)."""
+    entries = _entries(sweep.out)
+    if not any(all(getattr(s, k) == getattr(sweep, k) for k in SCOPE) for s in recorded(sweep)):
+        entries.append(dataclasses.asdict(sweep) | {"code_version": version})
+    (Path(sweep.out) / "sweep.json").write_text(json.dumps({"sweeps": entries}, indent=1))
+
+
+def folder_plan(sweep: Sweep) -> list[tuple[Point, int, str, object]]:
+    """The plan of ``sweep`` and of every sweep recorded in its folder: the rows of the
+    folder's runs.csv and summary.json, one per point and fold (``sweep``'s own run first)."""
+    rows, seen = [], set()
+    for s in [sweep, *recorded(sweep)]:
+        for row in plan(s):
+            point, fold = row[0], row[1]
+            if (point.figure, point.task, point.total, point.condition, fold) not in seen:
+                seen.add((point.figure, point.task, point.total, point.condition, fold))
+                rows.append(row)
+    return rows
+
+
 def check_sizes(rows) -> None:
     """Raise DatasetError before any training when the data cannot serve the largest count of
     a task in the sweep (reads through the dataset reader's cache: call inside ``cached()``)."""
@@ -357,7 +423,8 @@ def _train(job: tuple[str, object, str]) -> str:
 
 def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
     """Train every run of the sweep that has not finished (at most ``stop_after`` of them),
-    then write runs.csv, summary.json and the figures from every finished run."""
+    then write runs.csv, summary.json and the figures from every finished run of the sweeps
+    run into its folder."""
     from tqdm import tqdm
 
     from pushgrasp.dataset.reader import cached
@@ -372,7 +439,7 @@ def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
     out = Path(sweep.out)
     out.mkdir(parents=True, exist_ok=True)
     version = code_version()
-    (out / "sweep.json").write_text(json.dumps(dataclasses.asdict(sweep) | {"code_version": version}, indent=1))
+    record(sweep, version)  # refuses a folder swept with other settings before anything trains
     unique = len({key for _, _, key, _ in rows})
     print(f"reproduce: {len(rows)} points x folds on {unique} runs; {unique - len(todo)} already done, "
           f"{len(todo)} to train -> {out}", file=sys.stderr)
@@ -386,7 +453,7 @@ def execute(sweep: Sweep, stop_after: int | None = None) -> list[dict]:
             bar.set_postfix_str(f"{key} done")
             bar.update(1)
     bar.close()
-    return write_results(sweep, rows)
+    return write_results(sweep, folder_plan(sweep))
 
 
 def _selected(metrics: dict, task: str) -> dict:
@@ -473,7 +540,7 @@ def summarise(sweep: Sweep, table: list[dict]) -> dict:
         points_out.append(point)
     return {"preset": sweep.preset, "regime": sweep.regime, "ema": sweep.ema, "bn_refresh": sweep.runs_bn_refresh,
             "budget": sweep.budget,
-            "headline": {t: HEADLINE[(t, sweep.regime)] for t in sweep.task},
+            "headline": {t: HEADLINE[(t, sweep.regime)] for t in EVALUATED if any(r["task"] == t for r in table)},
             "left_out": PRESETS[sweep.preset].left_out, "points": points_out, "verdicts": verdicts(points_out)}
 
 
@@ -601,12 +668,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         sweep = build(Sweep, a)
         if a.plan:
+            recorded(sweep)  # a sweep the folder would refuse says so before its plan
             rows = plan(sweep)
             print_plan(sweep, rows)
             with cached():
                 check_sizes(rows)  # a plan the data cannot serve says so, as the sweep would at its start
             return 0
-        table = write_results(sweep, plan(sweep)) if a.summarise else execute(sweep)
+        table = write_results(sweep, folder_plan(sweep)) if a.summarise else execute(sweep)
     except (ValueError, FileNotFoundError, DatasetError) as err:
         print(f"reproduce: error: {err}", file=sys.stderr)
         return 2
@@ -614,7 +682,7 @@ def main(argv: list[str] | None = None) -> int:
     if table:
         summary = json.loads((Path(a.out) / "summary.json").read_text())
         print(format_summary(summary))
-        drawn = [f + ".png" for f in sweep.figures if any(p["figure"] == f for p in summary["points"])]
+        drawn = [f + ".png" for f in FIGURES if any(p["figure"] == f for p in summary["points"])]
     print(f"reproduce: {len(table)} rows -> {Path(a.out) / 'runs.csv'}" + "".join(f", {f}" for f in
                                                                               (["summary.json"] if table else []) + drawn))
     return 0

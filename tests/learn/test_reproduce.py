@@ -224,6 +224,53 @@ def test_smoke_sweep_end_to_end_and_resumes(data, tmp_path, monkeypatch):
     assert mixes(["--sweep", str(tmp_path), "--total", "32", "--episodes", "3"]) == 2  # no runs.csv
 
 
+def test_sweeps_run_into_one_folder_are_summarised_together(data, tmp_path, capsys):
+    out = tmp_path / "shared"
+    common = ["--data", str(data), "--out", str(out), "--preset", "smoke"]
+    assert R.main(["fig5", "--task", "grasp", *common]) == 0
+    with open(out / "runs.csv") as f:
+        fig5_rows = list(csv.DictReader(f))
+    assert R.main(["fig6", "--task", "push", *common]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert {(p["figure"], p["task"]) for p in summary["points"]} == {("fig5", "grasp"), ("fig6", "push")}
+    assert summary["headline"] == {"grasp": "grasp_error", "push": "push_mse"}
+    with open(out / "runs.csv") as f:
+        both = list(csv.DictReader(f))
+    # the first sweep's rows unchanged beside the second's (the columns are both sweeps')
+    assert [{k: r[k] for k in fig5_rows[0]} for r in both if r["figure"] == "fig5"] == fig5_rows
+    assert len([r for r in both if r["figure"] == "fig6"]) == len(R.points("fig6", R.PRESETS["smoke"], ("push",)))
+    assert (out / "fig5.png").is_file() and (out / "fig6.png").is_file()
+    printed = capsys.readouterr().out
+    assert "fig5.png, fig6.png" in printed and "| fig5 | grasp |" in printed
+    record = json.loads((out / "sweep.json").read_text())["sweeps"]
+    assert [(r["figures"], r["task"]) for r in record] == [(["fig5"], ["grasp"]), (["fig6"], ["push"])]
+    assert R.main(["fig6", "--task", "push", *common]) == 0  # the same sweep again: recorded once
+    assert len(json.loads((out / "sweep.json").read_text())["sweeps"]) == 2
+    # --summarise of one figure writes the folder's whole summary, and trains nothing
+    trained = len(list(out.glob("runs/*/metrics.json")))
+    assert R.main(["fig5", "--task", "grasp", *common, "--summarise"]) == 0
+    assert {p["figure"] for p in json.loads((out / "summary.json").read_text())["points"]} == {"fig5", "fig6"}
+    # another setting's results cannot share the summary: refused by name, nothing trained or rewritten
+    before = (out / "summary.json").read_text()
+    capsys.readouterr()
+    for other in (["--regime", "paper"], ["--bn-refresh", "3"], ["--budget", "2"]):
+        assert R.main(["fig7", *common, *other]) == 2
+        err = capsys.readouterr().err
+        assert other[0] in err and "another --out" in err
+        assert R.main(["fig7", *common, *other, "--plan"]) == 2
+    assert len(list(out.glob("runs/*/metrics.json"))) == trained
+    assert (out / "summary.json").read_text() == before
+    assert len(json.loads((out / "sweep.json").read_text())["sweeps"]) == 2
+    # a folder an earlier version wrote records its one sweep as a bare object: read as one entry
+    legacy = tmp_path / "legacy"
+    assert R.main(["fig5", "--task", "grasp", "--data", str(data), "--out", str(legacy), "--preset", "smoke"]) == 0
+    entry = json.loads((legacy / "sweep.json").read_text())["sweeps"][0]
+    (legacy / "sweep.json").write_text(json.dumps(entry))
+    assert R.main(["fig6", "--task", "push", "--data", str(data), "--out", str(legacy), "--preset", "smoke"]) == 0
+    assert {p["figure"] for p in json.loads((legacy / "summary.json").read_text())["points"]} == {"fig5", "fig6"}
+    assert len(json.loads((legacy / "sweep.json").read_text())["sweeps"]) == 2
+
+
 def test_the_reported_iteration_is_the_validation_choice(data, tmp_path):
     from pushgrasp.learn.train import TrainConfig, run
 
