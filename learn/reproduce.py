@@ -29,6 +29,7 @@ import hashlib
 import json
 import logging
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -194,7 +195,9 @@ class Sweep:
     folds: int | None = None
     """Folds per point; None: the preset's."""
     threads: int = 0
-    """CPU threads for torch; 0 = torch's default."""
+    """CPU threads for torch in each run; 0: torch's default, or with --workers N on the local
+    backend the CPU cores shared among the N runs (torch's default in each would give every run
+    all the cores, and two such runs on two cores took 2.2 times as long as two of one thread)."""
     device: str = "auto"
     """'cpu', 'cuda' or 'auto'."""
     workers: int = 1
@@ -265,6 +268,14 @@ class Sweep:
         return self.folds or PRESETS[self.preset].folds
 
     @property
+    def run_threads(self) -> int:
+        """The torch threads each run is given (``threads`` above)."""
+        if self.threads or self.backend != "local" or self.workers == 1:
+            return self.threads
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+        return max(1, cores // self.workers)
+
+    @property
     def runs_bn_refresh(self) -> int:
         """The batches every run re-estimates its BatchNorm averages over: --bn-refresh, or the
         preset's recipe (train-mtl's RECIPES) where it is not given."""
@@ -281,7 +292,7 @@ def train_config(sweep: Sweep, counts: dict[str, int], fold: int):
     total = sum(counts.values())
     return TrainConfig(data=sweep.data, out="", n_grasp=counts["grasp"], n_push=counts["push"],
                        n_poke=counts["poke"], arch=p.arch, iters=max(1, round(p.iterations(total) * sweep.budget)), batch=p.batch,
-                       eval_every=p.eval_every, seed=fold, fold=fold, threads=sweep.threads, device=sweep.device,
+                       eval_every=p.eval_every, seed=fold, fold=fold, threads=sweep.run_threads, device=sweep.device,
                        val_share=p.val_share, val_max=p.val_max, ema=sweep.ema, bn_refresh=sweep.bn_refresh,
                        grasp_success_share=REGIMES[sweep.regime] if counts["grasp"] else 0.0)
 

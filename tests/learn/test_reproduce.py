@@ -86,6 +86,20 @@ def test_run_key_ignores_where_and_how_fast(data, tmp_path):
     assert keys[("grasp", "task-specific")] != keys[("push", "task-specific")]
 
 
+def test_runs_trained_at_once_share_the_cores(data, tmp_path, monkeypatch):
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(8)), raising=False)
+
+    def threads(**kw):
+        sweep = R.Sweep(figures=("fig5",), data=(str(data),), out=str(tmp_path), preset="smoke", **kw)
+        return {cfg.threads for *_, cfg in R.plan(sweep)}, {key for _, _, key, _ in R.plan(sweep)}
+
+    one, keys = threads()
+    assert one == {0}  # one run at a time: torch's default
+    assert threads(workers=2)[0] == {4} and threads(workers=3)[0] == {2} and threads(workers=16)[0] == {1}
+    assert threads(workers=2, threads=3)[0] == {3}  # asked for: as asked
+    assert threads(workers=2)[1] == keys  # the runs are the same runs
+
+
 def test_a_sweep_narrowed_to_a_task_and_conditions_keeps_their_baselines(data, tmp_path):
     sweep = R.Sweep(figures=("fig7",), data=(str(data),), out=str(tmp_path), preset="quick", task=("push",),
                     condition=("62.5% push + 12.5% grasp + 25% poke", "50% push + 50% grasp"))
