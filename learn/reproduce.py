@@ -195,9 +195,10 @@ class Sweep:
     folds: int | None = None
     """Folds per point; None: the preset's."""
     threads: int = 0
-    """CPU threads for torch in each run; 0: torch's default, or with --workers N on the local
-    backend the CPU cores shared among the N runs (torch's default in each would give every run
-    all the cores, and two such runs on two cores took 2.2 times as long as two of one thread)."""
+    """CPU threads for torch in each run; 0: torch's default where one run trains at a time,
+    else each run's share of the CPUs: with --workers N on the local backend the cores divided
+    among the N, on Ray the one CPU its task reserves (torch's default would give every run all
+    the cores, and two such runs on two cores took 2.2 times as long as two of one thread)."""
     device: str = "auto"
     """'cpu', 'cuda' or 'auto'."""
     workers: int = 1
@@ -270,8 +271,12 @@ class Sweep:
     @property
     def run_threads(self) -> int:
         """The torch threads each run is given (``threads`` above)."""
-        if self.threads or self.backend != "local" or self.workers == 1:
+        if self.threads:
             return self.threads
+        if self.backend == "ray":
+            return 1  # job_resources reserves one CPU for a run without --threads
+        if self.workers == 1:
+            return 0
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
         return max(1, cores // self.workers)
 

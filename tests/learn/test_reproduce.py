@@ -2,6 +2,7 @@
 preset end to end."""
 
 import csv
+import importlib.util
 import json
 import math
 import os
@@ -97,6 +98,8 @@ def test_runs_trained_at_once_share_the_cores(data, tmp_path, monkeypatch):
     assert one == {0}  # one run at a time: torch's default
     assert threads(workers=2)[0] == {4} and threads(workers=3)[0] == {2} and threads(workers=16)[0] == {1}
     assert threads(workers=2, threads=3)[0] == {3}  # asked for: as asked
+    if importlib.util.find_spec("ray"):  # the cluster extra
+        assert threads(backend="ray")[0] == {1}  # the one CPU a Ray task reserves without --threads
     assert threads(workers=2)[1] == keys  # the runs are the same runs
 
 
