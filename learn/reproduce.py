@@ -343,15 +343,15 @@ def plan(sweep: Sweep) -> list[tuple[Point, int, str, object]]:
     return rows
 
 
-RESULT_SETTINGS = ("data", "preset", "regime", "ema", "bn_refresh", "budget")
-"""What a folder's summary.json is of: every sweep run into one --out folder shares these."""
+RESULT_SETTINGS = ("preset", "regime", "ema", "bn_refresh", "budget")
+"""What a folder's summary.json is of, beside its data: every sweep run into one --out folder
+shares these, and the data's shards (``data_fingerprint``)."""
 SCOPE = ("figures", "task", "condition", "total", "folds")
 """What the sweeps run into one folder may differ in: the summary is of all of them together."""
 
 
 def _settings(sweep: Sweep) -> dict:
-    s = {k: getattr(sweep, k) for k in RESULT_SETTINGS}
-    return s | {"data": list(s["data"]), "bn_refresh": sweep.runs_bn_refresh}
+    return {k: getattr(sweep, k) for k in RESULT_SETTINGS} | {"bn_refresh": sweep.runs_bn_refresh}
 
 
 def _entries(out: str) -> list[dict]:
@@ -365,15 +365,24 @@ def _entries(out: str) -> list[dict]:
 
 
 def recorded(sweep: Sweep) -> list[Sweep]:
-    """The sweeps recorded as run into ``sweep``'s folder; ValueError if they were run with other
-    settings than ``sweep``'s, whose results one summary cannot hold: it names them."""
+    """The sweeps recorded as run into ``sweep``'s folder, on ``sweep``'s data folders; ValueError
+    if one was run on other shards or with other settings than ``sweep``'s, whose results one
+    summary cannot hold: it names them."""
+    entries = _entries(sweep.out)
+    fingerprint = data_fingerprint(sweep.data) if entries else None
     out = []
-    for d in _entries(sweep.out):
+    for d in entries:
+        # the same shards whatever their folders are called from here (a record of an earlier
+        # version names the folders alone: their shards as they are now)
+        recorded_data = d["data_fingerprint"] if "data_fingerprint" in d else data_fingerprint(tuple(d["data"]))
+        same_data = recorded_data == fingerprint
         d = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in {*RESULT_SETTINGS, *SCOPE}}
-        other = Sweep(**d, out=sweep.out)  # how a sweep was computed (threads, workers, backend) changes no result
-        if _settings(other) != _settings(sweep):
-            differ = [f"--{k.replace('_', '-')} {_flag(getattr(other, k))}" for k in RESULT_SETTINGS
-                      if _settings(other)[k] != _settings(sweep)[k]]
+        other = Sweep(**d, data=sweep.data, out=sweep.out)  # threads, workers, backend change no result
+        differ = [f"--{k.replace('_', '-')} {_flag(getattr(other, k))}" for k in RESULT_SETTINGS
+                  if _settings(other)[k] != _settings(sweep)[k]]
+        if not same_data:
+            differ.insert(0, "other data (other shards than those of --data now)")
+        if differ:
             raise ValueError(f"{sweep.out} holds a sweep run with {', '.join(differ)}; the runs.csv and "
                              f"summary.json of one folder are of one setting: give this sweep another --out")
         out.append(other)
@@ -386,24 +395,25 @@ def _flag(v) -> str:
 
 def record(sweep: Sweep, version: str) -> None:
     """Add ``sweep`` to OUT/sweep.json's record unless a sweep of the same scope is there
-    (ValueError, and nothing written, for a folder swept with other settings)."""
+    (ValueError, and nothing written, for a folder swept on other data or with other settings)."""
     entries = _entries(sweep.out)
     if not any(all(getattr(s, k) == getattr(sweep, k) for k in SCOPE) for s in recorded(sweep)):
-        entries.append(dataclasses.asdict(sweep) | {"code_version": version})
+        entries.append(dataclasses.asdict(sweep) | {"code_version": version,
+                                                    "data_fingerprint": data_fingerprint(sweep.data)})
     (Path(sweep.out) / "sweep.json").write_text(json.dumps({"sweeps": entries}, indent=1))
 
 
 def folder_plan(sweep: Sweep) -> list[tuple[Point, int, str, object]]:
     """The plan of ``sweep`` and of every sweep recorded in its folder: the rows of the
-    folder's runs.csv and summary.json, one per point and fold (``sweep``'s own run first)."""
-    rows, seen = [], set()
+    folder's runs.csv and summary.json, one per point and fold (``sweep``'s own run where two
+    sweeps' runs differ), in the order of the paper's grids whichever sweep asked."""
+    rows = {}
     for s in [sweep, *recorded(sweep)]:
         for row in plan(s):
-            point, fold = row[0], row[1]
-            if (point.figure, point.task, point.total, point.condition, fold) not in seen:
-                seen.add((point.figure, point.task, point.total, point.condition, fold))
-                rows.append(row)
-    return rows
+            rows.setdefault((row[0].figure, row[0].task, row[0].total, row[0].condition, row[1]), row)
+    order = {(p.figure, p.task, p.total, p.condition): i for i, p in
+             enumerate(p for f in FIGURES for p in points(f, PRESETS[sweep.preset], optional=True))}
+    return [rows[k] for k in sorted(rows, key=lambda k: (order[k[:4]], k[4]))]
 
 
 def check_sizes(rows) -> None:

@@ -263,10 +263,12 @@ def test_sweeps_run_into_one_folder_are_summarised_together(data, tmp_path, caps
     assert [(r["figures"], r["task"]) for r in record] == [(["fig5"], ["grasp"]), (["fig6"], ["push"])]
     assert R.main(["fig6", "--task", "push", *common]) == 0  # the same sweep again: recorded once
     assert len(json.loads((out / "sweep.json").read_text())["sweeps"]) == 2
-    # --summarise of one figure writes the folder's whole summary, and trains nothing
+    by_fig6 = (out / "summary.json").read_text()
+    # --summarise of one figure writes the folder's whole summary, the same whichever sweep
+    # asks, and trains nothing
     trained = len(list(out.glob("runs/*/metrics.json")))
     assert R.main(["fig5", "--task", "grasp", *common, "--summarise"]) == 0
-    assert {p["figure"] for p in json.loads((out / "summary.json").read_text())["points"]} == {"fig5", "fig6"}
+    assert (out / "summary.json").read_text() == by_fig6
     # another setting's results cannot share the summary: refused by name, nothing trained or rewritten
     before = (out / "summary.json").read_text()
     capsys.readouterr()
@@ -275,6 +277,18 @@ def test_sweeps_run_into_one_folder_are_summarised_together(data, tmp_path, caps
         err = capsys.readouterr().err
         assert other[0] in err and "another --out" in err
         assert R.main(["fig7", *common, *other, "--plan"]) == 2
+    # the same shards under another name are the same data; other shards are not
+    alias = tmp_path / "alias"
+    alias.symlink_to(data, target_is_directory=True)
+    assert R.main(["fig5", "--task", "grasp", "--data", str(alias), "--out", str(out), "--preset", "smoke",
+                   "--summarise"]) == 0
+    assert (out / "summary.json").read_text() == before
+    fewer = tmp_path / "fewer"
+    fewer.mkdir()
+    for shard in sorted(data.glob("*.h5"))[1:]:
+        (fewer / shard.name).symlink_to(shard)
+    assert R.main(["fig5", "--task", "grasp", "--data", str(fewer), "--out", str(out), "--preset", "smoke"]) == 2
+    assert "other data" in capsys.readouterr().err
     assert len(list(out.glob("runs/*/metrics.json"))) == trained
     assert (out / "summary.json").read_text() == before
     assert len(json.loads((out / "sweep.json").read_text())["sweeps"]) == 2
