@@ -292,11 +292,15 @@ def test_sweeps_run_into_one_folder_are_summarised_together(data, tmp_path, caps
     assert len(list(out.glob("runs/*/metrics.json"))) == trained
     assert (out / "summary.json").read_text() == before
     assert len(json.loads((out / "sweep.json").read_text())["sweeps"]) == 2
-    # a folder an earlier version wrote records its one sweep as a bare object: read as one entry
+    # a folder an earlier version wrote records its one sweep as a bare object, without its
+    # shards: read as one entry, on the shards its folders hold now
     legacy = tmp_path / "legacy"
     assert R.main(["fig5", "--task", "grasp", "--data", str(data), "--out", str(legacy), "--preset", "smoke"]) == 0
     entry = json.loads((legacy / "sweep.json").read_text())["sweeps"][0]
+    del entry["data_fingerprint"]
     (legacy / "sweep.json").write_text(json.dumps(entry))
+    assert R.main(["fig6", "--task", "push", "--data", str(fewer), "--out", str(legacy), "--preset", "smoke",
+                   "--plan"]) == 2
     assert R.main(["fig6", "--task", "push", "--data", str(data), "--out", str(legacy), "--preset", "smoke"]) == 0
     assert {p["figure"] for p in json.loads((legacy / "summary.json").read_text())["points"]} == {"fig5", "fig6"}
     assert len(json.loads((legacy / "sweep.json").read_text())["sweeps"]) == 2
