@@ -370,6 +370,7 @@ def recorded(sweep: Sweep) -> list[Sweep]:
     summary cannot hold: it names them."""
     entries = _entries(sweep.out)
     fingerprint = data_fingerprint(sweep.data) if entries else None
+    mine = _settings(sweep)
     out = []
     for d in entries:
         # the same shards whatever their folders are called from here (a record of an earlier
@@ -378,8 +379,8 @@ def recorded(sweep: Sweep) -> list[Sweep]:
         same_data = recorded_data == fingerprint
         d = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in {*RESULT_SETTINGS, *SCOPE}}
         other = Sweep(**d, data=sweep.data, out=sweep.out)  # threads, workers, backend change no result
-        differ = [f"--{k.replace('_', '-')} {_flag(getattr(other, k))}" for k in RESULT_SETTINGS
-                  if _settings(other)[k] != _settings(sweep)[k]]
+        theirs = _settings(other)
+        differ = [f"--{k.replace('_', '-')} {_flag(theirs[k])}" for k in RESULT_SETTINGS if theirs[k] != mine[k]]
         if not same_data:
             differ.insert(0, "other data (other shards than those of --data now)")
         if differ:
